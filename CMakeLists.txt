@@ -1,0 +1,74 @@
+cmake_minimum_required(VERSION 3.16)
+project(xtfc VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+
+option(XTFC_BUILD_TESTS "Build the tests" ON)
+option(XTFC_BUILD_DRIVERS "Build the problem drivers and tools" ON)
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
+find_package(Ceres 2.1 REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(LAPACK REQUIRED)
+find_package(Boost 1.71 REQUIRED)
+
+add_library(xtfc
+  src/enum_strings.cc
+  src/lqr.cc
+  src/problem.cc
+  src/sampling.cc
+  src/solver.cc
+  src/value_model.cc)
+add_library(xtfc::xtfc ALIAS xtfc)
+target_include_directories(xtfc
+  PUBLIC
+    $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+    $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
+  PRIVATE
+    ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(xtfc
+  PUBLIC Ceres::ceres Eigen3::Eigen
+  PRIVATE Boost::headers LAPACK::LAPACK)
+target_compile_options(xtfc PRIVATE -Wall -Wextra)
+set_target_properties(xtfc PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+install(TARGETS xtfc EXPORT xtfcTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(DIRECTORY include/xtfc DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT xtfcTargets NAMESPACE xtfc:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/xtfc)
+configure_package_config_file(tools/xtfcConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/xtfcConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/xtfc)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/xtfcConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES
+  ${CMAKE_CURRENT_BINARY_DIR}/xtfcConfig.cmake
+  ${CMAKE_CURRENT_BINARY_DIR}/xtfcConfigVersion.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/xtfc)
+
+if(XTFC_BUILD_DRIVERS)
+  find_package(gflags REQUIRED)
+  find_package(nlohmann_json 3 REQUIRED)
+  add_library(xtfc_driver STATIC problems/driver.cc)
+  target_include_directories(xtfc_driver PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(xtfc_driver PUBLIC xtfc::xtfc gflags PRIVATE nlohmann_json::nlohmann_json)
+  foreach(driver double_integrator nonlinear)
+    add_executable(xtfc_${driver} problems/${driver}_main.cc)
+    target_link_libraries(xtfc_${driver} PRIVATE xtfc_driver)
+    install(TARGETS xtfc_${driver} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+  endforeach()
+endif()
+
+if(XTFC_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,209 @@
+// The HJB residual at one collocation point, as a Ceres residual block on beta.
+//
+// With p = B(x)^T Vx and u* = argmin_u p . u + g(u) (control.h), the stationary HJB residual
+// (paper, eqs. 8 and 19) is
+//
+//   res(x) = Vx^T (A(x) + B(x) u*) + r(x) + g(u*),       Vx = grad V(x; beta) = W^T (d(x) .* beta).
+//
+// Every point's residual is scaled by 1/sqrt(M) so that the Ceres cost 1/2 sum res^2 is half the
+// paper's mean-square loss (eq. 20), independent of the number of points M.
+//
+// Two cost functions with one templated core (HjbResidual):
+//  - HjbAutoDiffFunctor, wrapped by ceres::DynamicAutoDiffCostFunction (the design card's path):
+//    Vx by forward-mode Jets through the activation, beta by Ceres' Jets. O(N^2 n) per point.
+//  - HjbCostFunction, the structured Jacobian: V is linear in beta and u* minimises the
+//    Hamiltonian, so by the envelope theorem d res / d beta = Phi_x(x) (A(x) + B(x) u*), i.e.
+//    d_j(x) w_j . f(x). O(N n) per point and no allocation in Evaluate.
+// Both return false on a non-finite residual. Per-point data (A, B, r and d) are computed once in
+// a CollocationSet shared by all blocks.
+
+#ifndef XTFC_HJB_RESIDUAL_H_
+#define XTFC_HJB_RESIDUAL_H_
+
+#include <cmath>
+#include <vector>
+
+#include "Eigen/Core"
+#include "ceres/cost_function.h"
+#include "ceres/dynamic_autodiff_cost_function.h"
+#include "ceres/jet.h"
+#include "glog/logging.h"
+#include "xtfc/control.h"
+#include "xtfc/sampling.h"
+#include "xtfc/value_model.h"
+
+namespace xtfc {
+
+enum class JacobianType {
+  kStructured,  // HjbCostFunction
+  kAutoDiff,    // ceres::DynamicAutoDiffCostFunction<HjbAutoDiffFunctor>
+};
+
+// "structured" or "autodiff" (case-insensitive).
+bool StringToJacobianType(std::string value, JacobianType* type);
+const char* JacobianTypeToString(JacobianType type);
+
+// The residual from Vx. a: A(x), n values; b: B(x) row-major; u: the minimising control (out).
+template <typename T, int kNumStates, int kNumControls>
+T HjbResidual(const ControlLaw<kNumControls>& law, const double* a, const double* b, double r,
+              const T* vx, T* u) {
+  T p[kNumControls];
+  for (int k = 0; k < kNumControls; ++k) {
+    p[k] = T(0.0);
+    for (int i = 0; i < kNumStates; ++i) p[k] += b[i * kNumControls + k] * vx[i];
+  }
+  law.Minimize(p, u);
+  T res = T(r) + law.Cost(u);
+  for (int i = 0; i < kNumStates; ++i) res += vx[i] * a[i];
+  for (int k = 0; k < kNumControls; ++k) res += p[k] * u[k];
+  return res;
+}
+
+// Everything about the collocation points that does not depend on beta.
+template <int kNumStates, int kNumControls>
+class CollocationSet {
+ public:
+  template <typename Problem>
+  CollocationSet(const Problem& problem, const ValueModel& model, const PointMatrix& points)
+      : points_(points),
+        drift_(points.rows(), kNumStates),
+        input_(points.rows(), kNumStates * kNumControls),
+        state_cost_(points.rows()),
+        slopes_(points.rows(), model.num_hidden()),
+        weight_(1.0 / std::sqrt(static_cast<double>(points.rows()))) {
+    static_assert(Problem::kNumStates == kNumStates && Problem::kNumControls == kNumControls,
+                  "CollocationSet dimensions differ from the problem's");
+    CHECK_EQ(points.cols(), kNumStates);
+    for (int i = 0; i < num_points(); ++i) {
+      const double* xi = x(i);
+      problem.Drift(xi, drift_.row(i).data());
+      problem.InputMatrix(xi, input_.row(i).data());
+      state_cost_[i] = problem.StateCost(xi);
+      model.FeatureSlopes(xi, slopes_.row(i).data());
+    }
+  }
+
+  int num_points() const { return static_cast<int>(points_.rows()); }
+  const PointMatrix& points() const { return points_; }
+  const double* x(int i) const { return points_.row(i).data(); }
+  const double* drift(int i) const { return drift_.row(i).data(); }
+  const double* input(int i) const { return input_.row(i).data(); }
+  double state_cost(int i) const { return state_cost_[i]; }
+  const double* slopes(int i) const { return slopes_.row(i).data(); }
+  // 1 / sqrt(M).
+  double weight() const { return weight_; }
+
+ private:
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  PointMatrix points_;
+  RowMajor drift_;
+  RowMajor input_;
+  Eigen::VectorXd state_cost_;
+  RowMajor slopes_;  // M x N: d_j(x_i)
+  double weight_;
+};
+
+// One point, autodiff. Holds pointers: the set, model and law outlive the ceres::Problem.
+template <int kNumStates, int kNumControls>
+class HjbAutoDiffFunctor {
+ public:
+  HjbAutoDiffFunctor(const CollocationSet<kNumStates, kNumControls>* set, const ValueModel* model,
+                     const ControlLaw<kNumControls>* law, int index)
+      : set_(set), model_(model), law_(law), index_(index) {}
+
+  template <typename T>
+  bool operator()(T const* const* parameters, T* residual) const {
+    T vx[kNumStates];
+    model_->GradientByAutoDiff<kNumStates>(set_->x(index_), parameters[0], vx);
+    T u[kNumControls];
+    const T res = HjbResidual<T, kNumStates, kNumControls>(
+        *law_, set_->drift(index_), set_->input(index_), set_->state_cost(index_), vx, u);
+    residual[0] = set_->weight() * res;
+    using std::isfinite;
+    return isfinite(residual[0]);
+  }
+
+ private:
+  const CollocationSet<kNumStates, kNumControls>* set_;
+  const ValueModel* model_;
+  const ControlLaw<kNumControls>* law_;
+  int index_;
+};
+
+// Jets of 32 derivatives: DynamicAutoDiffCostFunction calls the functor ceil(N / stride) times,
+// each pass re-evaluating all N activations on Jets in x, so a wide stride cuts that fixed cost;
+// past ~32 the Jet arithmetic per neuron dominates and wider Jets stop paying (issue 4's
+// measurements: stride 32 is 3.6x faster than stride 4 at N = 1000).
+constexpr int kAutoDiffStride = 32;
+
+template <int kNumStates, int kNumControls>
+ceres::CostFunction* MakeAutoDiffHjbCost(const CollocationSet<kNumStates, kNumControls>* set,
+                                         const ValueModel* model,
+                                         const ControlLaw<kNumControls>* law, int index) {
+  using Functor = HjbAutoDiffFunctor<kNumStates, kNumControls>;
+  auto* cost = new ceres::DynamicAutoDiffCostFunction<Functor, kAutoDiffStride>(
+      new Functor(set, model, law, index));
+  cost->AddParameterBlock(model->num_hidden());
+  cost->SetNumResiduals(1);
+  return cost;
+}
+
+// One point, structured Jacobian.
+template <int kNumStates, int kNumControls>
+class HjbCostFunction final : public ceres::CostFunction {
+ public:
+  HjbCostFunction(const CollocationSet<kNumStates, kNumControls>* set, const ValueModel* model,
+                  const ControlLaw<kNumControls>* law, int index)
+      : set_(set), model_(model), law_(law), index_(index) {
+    set_num_residuals(1);
+    mutable_parameter_block_sizes()->push_back(model->num_hidden());
+  }
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    const int num_hidden = model_->num_hidden();
+    const Eigen::Map<const Eigen::ArrayXd> beta(parameters[0], num_hidden);
+    const Eigen::Map<const Eigen::ArrayXd> d(set_->slopes(index_), num_hidden);
+    const Eigen::MatrixXd& w = model_->weights();
+    double vx[kNumStates];
+    for (int i = 0; i < kNumStates; ++i) vx[i] = (w.col(i).array() * d * beta).sum();
+    double u[kNumControls];
+    const double* a = set_->drift(index_);
+    const double* b = set_->input(index_);
+    const double res =
+        HjbResidual<double, kNumStates, kNumControls>(*law_, a, b, set_->state_cost(index_), vx, u);
+    if (!std::isfinite(res)) return false;
+    const double weight = set_->weight();
+    residuals[0] = weight * res;
+    if (jacobians != nullptr && jacobians[0] != nullptr) {
+      Eigen::Matrix<double, kNumStates, 1> f;
+      for (int i = 0; i < kNumStates; ++i) {
+        f[i] = a[i];
+        for (int k = 0; k < kNumControls; ++k) f[i] += b[i * kNumControls + k] * u[k];
+      }
+      Eigen::Map<Eigen::VectorXd> jacobian(jacobians[0], num_hidden);
+      jacobian.noalias() = w * f;
+      jacobian.array() *= weight * d;
+    }
+    return true;
+  }
+
+ private:
+  const CollocationSet<kNumStates, kNumControls>* set_;
+  const ValueModel* model_;
+  const ControlLaw<kNumControls>* law_;
+  int index_;
+};
+
+template <int kNumStates, int kNumControls>
+ceres::CostFunction* MakeHjbCost(JacobianType type,
+                                 const CollocationSet<kNumStates, kNumControls>* set,
+                                 const ValueModel* model, const ControlLaw<kNumControls>* law,
+                                 int index) {
+  if (type == JacobianType::kAutoDiff) return MakeAutoDiffHjbCost(set, model, law, index);
+  return new HjbCostFunction<kNumStates, kNumControls>(set, model, law, index);
+}
+
+}  // namespace xtfc
+
+#endif  // XTFC_HJB_RESIDUAL_H_

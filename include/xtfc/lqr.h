@@ -1,0 +1,41 @@
+// Continuous-time LQR: the stabilising solution of the algebraic Riccati equation
+//
+//   A^T P + P A - P B R^-1 B^T P + Q = 0,   K = R^-1 B^T P,   A - B K Hurwitz,
+//
+// for the problem's linearisation at the origin (problem.h). xtfc uses it for the `lqr` warm
+// start (V0 = x^T P x) and to check that a learned value function is on the stabilising branch
+// of the HJB (its Hessian at 0 must equal 2 P).
+//
+// Method: ordered real Schur form of the Hamiltonian [[A, -B R^-1 B^T], [-Q, -A^T]] (LAPACK
+// dgees with the stable eigenvalues first), P = U21 U11^-1 (Laub, 1979). When B = 0 the equation
+// is the Lyapunov equation A^T P + P A + Q = 0: it has the solution when A itself is Hurwitz
+// (as in the paper's Problem 2) and is rejected otherwise, as is any (A, B) that is not
+// stabilisable or any Hamiltonian with eigenvalues on the imaginary axis.
+//
+//   xtfc::LqrResult lqr = xtfc::SolveLqr(lin.a, lin.b, lin.q, lin.r);
+//   if (!lqr.success) std::cerr << lqr.message;
+
+#ifndef XTFC_LQR_H_
+#define XTFC_LQR_H_
+
+#include <string>
+
+#include "Eigen/Core"
+
+namespace xtfc {
+
+struct LqrResult {
+  bool success = false;
+  std::string message;           // why it failed
+  Eigen::MatrixXd p;             // n x n, symmetric positive semi-definite
+  Eigen::MatrixXd k;             // m x n, u = -K x
+  Eigen::VectorXcd eigenvalues;  // of A - B K
+  double riccati_residual = 0;   // max abs entry of the Riccati residual
+};
+
+LqrResult SolveLqr(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, const Eigen::MatrixXd& q,
+                   const Eigen::MatrixXd& r);
+
+}  // namespace xtfc
+
+#endif  // XTFC_LQR_H_

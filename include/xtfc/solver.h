@@ -1,0 +1,320 @@
+// Learning the value function: the paper's Algorithm 1 with Ceres in place of Adam.
+//
+//   Step 1, warm start (WarmStartFit): beta = argmin ||H beta - T||^2 + mu ||beta||^2 by dense
+//           QR, H_ij = phi_j(x_i), T_i = V0(x_i) with V0 = x^T Q x (the paper, eq. 18; Q the
+//           quadratic part of r) or the LQR value x^T P x of the linearisation (lqr.h).
+//   Step 1b, optional policy iteration (PolicyIterationStep): with u fixed to the current
+//           policy the residual is linear in beta; each step solves that linear least-squares
+//           problem by dense QR. From a stabilising start every iterate stays stabilising (the
+//           Kleinman / Newton iteration on the HJB).
+//   Step 2, refinement (Refine): Ceres minimises 1/2 [(1/M) sum_i res(x_i)^2 + lambda ||beta||^2]
+//           with one residual block per collocation point (hjb_residual.h) and, for lambda > 0,
+//           a ceres::NormalPrior block. Levenberg-Marquardt, dogleg and the line-search
+//           methods (L-BFGS, ...) are choices of options.ceres on the same ceres::Problem.
+//
+//   xtfc::SolverOptions options;                      // xtfc's defaults
+//   options.ceres.minimizer_type = ceres::LINE_SEARCH;
+//   xtfc::ValueModel model;
+//   xtfc::SolverSummary summary;
+//   if (!xtfc::Solve(problem, options, &model, &summary)) LOG(ERROR) << summary.message;
+//   std::cout << summary.BriefReport();
+
+#ifndef XTFC_SOLVER_H_
+#define XTFC_SOLVER_H_
+
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "ceres/iteration_callback.h"
+#include "ceres/normal_prior.h"
+#include "ceres/problem.h"
+#include "ceres/solver.h"
+#include "xtfc/hjb_residual.h"
+#include "xtfc/lqr.h"
+#include "xtfc/problem.h"
+#include "xtfc/sampling.h"
+#include "xtfc/value_model.h"
+
+namespace xtfc {
+
+enum class WarmStart {
+  kNone,       // beta = 0
+  kQuadratic,  // V0 = x^T Q x, the paper
+  kLqr,        // V0 = x^T P x
+};
+
+// "none", "quadratic" or "lqr" (case-insensitive).
+bool StringToWarmStart(std::string value, WarmStart* warm_start);
+const char* WarmStartToString(WarmStart warm_start);
+
+struct SolverOptions {
+  // Sets options.ceres to xtfc's defaults (see solver_options.cc for why each differs from
+  // Ceres' own).
+  SolverOptions();
+
+  ValueModelOptions model;
+
+  // Collocation points M and their distribution; sampling_seed seeds the random ones.
+  int num_points = 400;
+  Sampling sampling = Sampling::kHalton;
+  uint64_t sampling_seed = 2;
+
+  // Step 1. warm_start_regularization is mu: it keeps the nearly collinear random features'
+  // least-squares problem well posed; raise it if the fit's beta grows large.
+  WarmStart warm_start = WarmStart::kLqr;
+  double warm_start_regularization = 1e-12;
+
+  // Step 1b: policy-iteration steps before the refinement (0 = none).
+  int policy_iterations = 0;
+
+  // Step 2. lambda of the paper's loss (eq. 20).
+  double regularization = 0;
+  JacobianType jacobian = JacobianType::kStructured;
+  ceres::Solver::Options ceres;
+  // Refinement is skipped when ceres.max_num_iterations is 0.
+
+  bool IsValid(std::string* error) const;
+};
+
+struct IterationRecord {
+  int iteration = 0;
+  double cost = 0;
+  double gradient_norm = 0;
+  double seconds = 0;  // since the refinement started
+};
+
+struct SolverSummary {
+  bool success = false;
+  std::string message;  // why it failed, when it did
+
+  int num_points = 0;
+  int num_hidden = 0;
+  double warm_start_seconds = 0;
+  double policy_iteration_seconds = 0;
+  double refine_seconds = 0;
+  double total_seconds = 0;
+  // RMS of H beta - T after Step 1 (0 for kNone).
+  double warm_start_fit_rms = 0;
+  // The cost 1/2 [(1/M) sum res^2 + lambda ||beta||^2] after each step.
+  double warm_start_cost = 0;
+  double initial_cost = 0;  // before Step 2
+  double final_cost = 0;
+  ceres::Solver::Summary ceres;
+  std::vector<IterationRecord> history;
+
+  // A few lines: the steps' times and costs and Ceres' termination.
+  std::string BriefReport() const;
+};
+
+namespace internal {
+
+class Stopwatch {
+ public:
+  Stopwatch() : start_(std::chrono::steady_clock::now()) {}
+  double Seconds() const {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  }
+
+ private:
+  std::chrono::steady_clock::time_point start_;
+};
+
+// min ||a x - b||^2 + mu ||x||^2 by Householder QR of [a; sqrt(mu) I] (LAPACK dgels).
+// a is taken by value because LAPACK overwrites it. Returns false if LAPACK fails.
+bool RegularizedLeastSquares(Eigen::MatrixXd a, const Eigen::VectorXd& b, double mu,
+                             Eigen::VectorXd* x, std::string* error);
+
+// Half widths of the domain: the inputs' scale for the weight draw.
+Eigen::VectorXd InputScale(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper);
+
+class HistoryRecorder : public ceres::IterationCallback {
+ public:
+  explicit HistoryRecorder(std::vector<IterationRecord>* history) : history_(history) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& summary) override {
+    history_->push_back({summary.iteration, summary.cost, summary.gradient_norm,
+                         summary.cumulative_time_in_seconds});
+    return ceres::SOLVER_CONTINUE;
+  }
+
+ private:
+  std::vector<IterationRecord>* history_;
+};
+
+// 1/2 [(1/M) sum res^2 + lambda ||beta||^2] at the model's beta.
+template <int n, int m>
+double HjbCost(const CollocationSet<n, m>& set, const ValueModel& model,
+               const ControlLaw<m>& law, double lambda) {
+  double sum = 0;
+  for (int i = 0; i < set.num_points(); ++i) {
+    const HjbCostFunction<n, m> point(&set, &model, &law, i);
+    const double* parameters[] = {model.beta().data()};
+    double res = 0;
+    if (!point.Evaluate(parameters, &res, nullptr)) return std::numeric_limits<double>::infinity();
+    sum += res * res;
+  }
+  return 0.5 * (sum + lambda * model.beta().squaredNorm());
+}
+
+}  // namespace internal
+
+// Step 1 on given points. Sets *model's beta; model's w and b are kept.
+template <typename Problem>
+bool WarmStartFit(const Problem& problem, WarmStart warm_start, double regularization,
+                  const PointMatrix& points, ValueModel* model, double* fit_rms,
+                  std::string* error) {
+  constexpr int n = Problem::kNumStates;
+  const int num_hidden = model->num_hidden();
+  *fit_rms = 0;
+  if (warm_start == WarmStart::kNone) {
+    *model->mutable_beta() = Eigen::VectorXd::Zero(num_hidden);
+    return true;
+  }
+  const Linearization lin = Linearize(problem);
+  Eigen::MatrixXd target_matrix = lin.q;
+  if (warm_start == WarmStart::kLqr) {
+    const LqrResult lqr = SolveLqr(lin.a, lin.b, lin.q, lin.r);
+    if (!lqr.success) {
+      *error = "--warm_start=lqr: " + lqr.message;
+      return false;
+    }
+    target_matrix = lqr.p;
+  }
+  const int num_points = static_cast<int>(points.rows());
+  Eigen::MatrixXd h(num_points, num_hidden);
+  Eigen::VectorXd target(num_points);
+  Eigen::VectorXd phi(num_hidden);
+  for (int i = 0; i < num_points; ++i) {
+    model->Features(points.row(i).data(), phi.data());
+    h.row(i) = phi.transpose();
+    const Eigen::Map<const Eigen::Matrix<double, n, 1>> x(points.row(i).data());
+    target[i] = x.dot(target_matrix * x);
+  }
+  Eigen::VectorXd beta;
+  if (!internal::RegularizedLeastSquares(h, target, regularization, &beta, error)) return false;
+  *model->mutable_beta() = beta;
+  Eigen::VectorXd fit(num_points);
+  for (int i = 0; i < num_points; ++i) {
+    model->Features(points.row(i).data(), phi.data());
+    fit[i] = phi.dot(beta) - target[i];
+  }
+  *fit_rms = std::sqrt(fit.squaredNorm() / num_points);
+  return true;
+}
+
+// Step 1b: one policy-iteration step on the collocation set: with u_k = u*(Vx(beta_k)) fixed,
+// minimise (1/M) sum (Vx . (A + B u_k) + r + g(u_k))^2 + mu ||beta||^2 over beta.
+template <int n, int m>
+bool PolicyIterationStep(const CollocationSet<n, m>& set, const ControlLaw<m>& law, double mu,
+                         ValueModel* model, std::string* error) {
+  const int num_points = set.num_points();
+  const int num_hidden = model->num_hidden();
+  Eigen::MatrixXd jacobian(num_points, num_hidden);
+  Eigen::VectorXd rhs(num_points);
+  Eigen::VectorXd row(num_hidden);
+  for (int i = 0; i < num_points; ++i) {
+    const HjbCostFunction<n, m> point(&set, model, &law, i);
+    const double* parameters[] = {model->beta().data()};
+    double* jacobians[] = {row.data()};
+    double res = 0;
+    if (!point.Evaluate(parameters, &res, jacobians)) {
+      *error = "policy iteration: non-finite HJB residual";
+      return false;
+    }
+    // res = J beta + c exactly for fixed u (V is linear in beta), so c = res - J beta.
+    jacobian.row(i) = row.transpose();
+    rhs[i] = -(res - row.dot(model->beta()));
+  }
+  Eigen::VectorXd beta;
+  if (!internal::RegularizedLeastSquares(jacobian, rhs, mu, &beta, error)) return false;
+  *model->mutable_beta() = beta;
+  return true;
+}
+
+// Step 2 on a collocation set, from the model's current beta.
+template <int n, int m>
+bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
+            const SolverOptions& options, ValueModel* model, SolverSummary* summary) {
+  ceres::Problem problem;
+  double* beta = model->mutable_beta()->data();
+  const int num_hidden = model->num_hidden();
+  problem.AddParameterBlock(beta, num_hidden);
+  for (int i = 0; i < set.num_points(); ++i) {
+    problem.AddResidualBlock(MakeHjbCost(options.jacobian, &set, model, &law, i), nullptr, beta);
+  }
+  if (options.regularization > 0) {
+    const Eigen::MatrixXd a =
+        std::sqrt(options.regularization) * Eigen::MatrixXd::Identity(num_hidden, num_hidden);
+    problem.AddResidualBlock(new ceres::NormalPrior(a, Eigen::VectorXd::Zero(num_hidden)),
+                             nullptr, beta);
+  }
+  ceres::Solver::Options ceres_options = options.ceres;
+  internal::HistoryRecorder recorder(&summary->history);
+  ceres_options.callbacks.push_back(&recorder);
+  ceres::Solve(ceres_options, &problem, &summary->ceres);
+  if (!summary->ceres.IsSolutionUsable()) {
+    summary->message = "ceres: " + summary->ceres.message;
+    return false;
+  }
+  summary->final_cost = summary->ceres.final_cost;
+  return true;
+}
+
+// The whole of Algorithm 1: samples the points, draws the model, runs Steps 1, 1b and 2.
+// On failure returns false with summary->message set; *model is then unspecified.
+template <typename Problem>
+bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* model,
+           SolverSummary* summary) {
+  constexpr int n = Problem::kNumStates;
+  constexpr int m = Problem::kNumControls;
+  *summary = SolverSummary();
+  const internal::Stopwatch total;
+  if (!options.IsValid(&summary->message)) return false;
+  if (!ValidateProblem(problem, &summary->message)) return false;
+
+  const Eigen::VectorXd lower = problem.domain.lower;
+  const Eigen::VectorXd upper = problem.domain.upper;
+  const PointMatrix points =
+      SamplePoints(options.sampling, lower, upper, options.num_points, options.sampling_seed);
+  *model = ValueModel(options.model, internal::InputScale(lower, upper));
+  summary->num_points = static_cast<int>(points.rows());
+  summary->num_hidden = model->num_hidden();
+
+  const internal::Stopwatch warm_start;
+  if (!WarmStartFit(problem, options.warm_start, options.warm_start_regularization, points, model,
+                    &summary->warm_start_fit_rms, &summary->message)) {
+    return false;
+  }
+  // The collocation set's per-point data belong to the refinement, but building them is part of
+  // setting the problem up, so they count as warm-start time.
+  const CollocationSet<n, m> set(problem, *model, points);
+  const ControlLaw<m> law = MakeControlLaw(problem);
+  summary->warm_start_seconds = warm_start.Seconds();
+  summary->warm_start_cost = internal::HjbCost(set, *model, law, options.regularization);
+
+  const internal::Stopwatch policy_iteration;
+  const double mu = std::max(options.regularization, options.warm_start_regularization);
+  for (int k = 0; k < options.policy_iterations; ++k) {
+    if (!PolicyIterationStep(set, law, mu, model, &summary->message)) return false;
+  }
+  summary->policy_iteration_seconds = policy_iteration.Seconds();
+  summary->initial_cost = internal::HjbCost(set, *model, law, options.regularization);
+  summary->final_cost = summary->initial_cost;
+
+  if (options.ceres.max_num_iterations > 0) {
+    const internal::Stopwatch refine;
+    if (!Refine(set, law, options, model, summary)) return false;
+    summary->refine_seconds = refine.Seconds();
+  }
+  summary->total_seconds = total.Seconds();
+  summary->success = true;
+  return true;
+}
+
+}  // namespace xtfc
+
+#endif  // XTFC_SOLVER_H_

@@ -1,0 +1,156 @@
+// The X-TFC value model: a constrained expression around a random-feature ELM.
+//
+//   eta(x) = sum_j beta_j sigma(w_j . x + b_j)                          (paper, eq. 17)
+//   V(x)   = eta(x) - eta(0)                         origin_constraint = kValue   (eq. 16)
+//   V(x)   = eta(x) - eta(0) - grad eta(0) . x       origin_constraint = kValueAndGradient
+//
+// Invariants, for every beta: V(0) = 0 exactly; with kValueAndGradient also grad V(0) = 0, so
+// u*(0) = 0 and the origin stays an equilibrium of the learned closed loop. V is linear in beta:
+// V(x) = phi(x) . beta with constrained features phi_j(x), and dphi_j/dx = d_j(x) w_j, so a
+// point's whole gradient information is the N numbers d_j(x) (FeatureSlopes).
+//
+// The input weights w_j and biases b_j are drawn once, uniformly, from options.seed and stay
+// fixed; beta is the only parameter block Ceres sees. Inputs are scaled by the domain's half
+// widths, so weight_scale means the same for every problem.
+//
+//   xtfc::ValueModelOptions options;
+//   options.num_hidden = 200;
+//   xtfc::ValueModel model(options, input_scale);   // input_scale: n half widths
+//   *model.mutable_beta() = ...;                     // from the solver
+//   double v = model.Value(x);
+
+#ifndef XTFC_VALUE_MODEL_H_
+#define XTFC_VALUE_MODEL_H_
+
+#include <cstdint>
+#include <string>
+
+#include "Eigen/Core"
+#include "ceres/jet.h"
+#include "glog/logging.h"
+#include "xtfc/activation.h"
+
+namespace xtfc {
+
+enum class OriginConstraint {
+  kValue,             // V(0) = 0 (the paper)
+  kValueAndGradient,  // V(0) = 0 and grad V(0) = 0
+};
+
+// "value" or "value_and_gradient" (case-insensitive).
+bool StringToOriginConstraint(std::string value, OriginConstraint* constraint);
+const char* OriginConstraintToString(OriginConstraint constraint);
+
+struct ValueModelOptions {
+  // Hidden neurons N. More neurons lower the attainable residual until the feature matrix
+  // becomes numerically rank deficient; the LM cost grows as N^2 per point.
+  int num_hidden = 100;
+  Activation activation = Activation::kSwish;
+  // The s in sigma(z) = z * sigmoid(s z) (or tanh(s z)).
+  double slope = 1.0;
+  // w_ji ~ U(-weight_scale, weight_scale) / half_width_i; b_j ~ U(-bias_scale, bias_scale).
+  double weight_scale = 1.0;
+  double bias_scale = 1.0;
+  OriginConstraint origin_constraint = OriginConstraint::kValueAndGradient;
+  // Seed of the draw of w and b.
+  uint64_t seed = 1;
+
+  bool IsValid(std::string* error) const;
+};
+
+class ValueModel {
+ public:
+  ValueModel() = default;
+  // Draws w and b from options.seed. input_scale holds the n positive half widths of the domain.
+  ValueModel(const ValueModelOptions& options, const Eigen::VectorXd& input_scale);
+  // Rebuilds a model from its parts (a saved model). weights is N x n, row j = w_j (already
+  // divided by the input scale).
+  ValueModel(const ValueModelOptions& options, const Eigen::MatrixXd& weights,
+             const Eigen::VectorXd& biases, const Eigen::VectorXd& beta);
+
+  int num_states() const { return static_cast<int>(weights_.cols()); }
+  int num_hidden() const { return static_cast<int>(weights_.rows()); }
+  const ValueModelOptions& options() const { return options_; }
+  const Eigen::MatrixXd& weights() const { return weights_; }
+  const Eigen::VectorXd& biases() const { return biases_; }
+  const Eigen::VectorXd& beta() const { return beta_; }
+  Eigen::VectorXd* mutable_beta() { return &beta_; }
+
+  // phi(x), N values: V(x) = phi(x) . beta.
+  void Features(const double* x, double* phi) const;
+  // d(x), N values: dphi_j/dx = d_j(x) w_j, so Vx = W^T (d .* beta).
+  void FeatureSlopes(const double* x, double* d) const;
+
+  // V(x) and Vx(x) for the current beta; T may be a Jet in x (the linearisation at the origin).
+  template <typename T>
+  T Value(const T* x) const;
+  template <typename T>
+  void Gradient(const T* x, T* vx) const;
+
+  // Vx(x) by forward-mode autodiff of V along x (Jets of size kNumStates through sigma), for a
+  // beta of scalar type T: the design card's path, independent of the closed-form sigma'.
+  template <int kNumStates, typename T>
+  void GradientByAutoDiff(const double* x, const T* beta, T* vx) const;
+
+ private:
+  template <typename T>
+  T PreActivation(int j, const T* x) const {
+    T z = T(biases_[j]);
+    for (int i = 0; i < num_states(); ++i) z += weights_(j, i) * x[i];
+    return z;
+  }
+  void CacheOriginTerms();
+
+  ValueModelOptions options_;
+  Eigen::MatrixXd weights_;  // N x n
+  Eigen::VectorXd biases_;   // N
+  Eigen::VectorXd beta_;     // N
+  // sigma(b_j) and, under kValueAndGradient, sigma'(b_j) (else 0): the constrained terms.
+  Eigen::VectorXd sigma_at_origin_;
+  Eigen::VectorXd slope_at_origin_;
+};
+
+template <typename T>
+T ValueModel::Value(const T* x) const {
+  const Activation a = options_.activation;
+  const double s = options_.slope;
+  T v = T(0.0);
+  for (int j = 0; j < num_hidden(); ++j) {
+    const T z = PreActivation(j, x);
+    const T wx = z - biases_[j];
+    v += beta_[j] * (ActivationValue(a, s, z) - sigma_at_origin_[j] - slope_at_origin_[j] * wx);
+  }
+  return v;
+}
+
+template <typename T>
+void ValueModel::Gradient(const T* x, T* vx) const {
+  const Activation a = options_.activation;
+  const double s = options_.slope;
+  for (int i = 0; i < num_states(); ++i) vx[i] = T(0.0);
+  for (int j = 0; j < num_hidden(); ++j) {
+    const T d = beta_[j] * (ActivationDerivative(a, s, PreActivation(j, x)) - slope_at_origin_[j]);
+    for (int i = 0; i < num_states(); ++i) vx[i] += d * weights_(j, i);
+  }
+}
+
+template <int kNumStates, typename T>
+void ValueModel::GradientByAutoDiff(const double* x, const T* beta, T* vx) const {
+  CHECK_EQ(kNumStates, num_states());
+  using XJet = ceres::Jet<double, kNumStates>;
+  XJet xj[kNumStates];
+  for (int i = 0; i < kNumStates; ++i) xj[i] = XJet(x[i], i);
+  const Activation a = options_.activation;
+  const double s = options_.slope;
+  for (int i = 0; i < kNumStates; ++i) vx[i] = T(0.0);
+  for (int j = 0; j < num_hidden(); ++j) {
+    const XJet z = PreActivation(j, xj);
+    const XJet phi =
+        ActivationValue(a, s, z) - sigma_at_origin_[j] - slope_at_origin_[j] * (z - biases_[j]);
+    for (int i = 0; i < kNumStates; ++i) vx[i] += beta[j] * phi.v[i];
+  }
+}
+
+}  // namespace xtfc
+
+#endif  // XTFC_VALUE_MODEL_H_

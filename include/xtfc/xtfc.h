@@ -1,0 +1,28 @@
+// xtfc: optimal feedback control from the Hamilton-Jacobi-Bellman equation with X-TFC and Ceres.
+//
+// One include for the whole public API:
+//   problem.h      what a problem struct provides; validation; linearisation at the origin
+//   control.h      u*(Vx) with and without box limits, the control cost g(u)
+//   value_model.h  V(x) = eta(x) - eta(0) [- grad eta(0) . x], the ELM free function
+//   sampling.h     collocation and validation points
+//   hjb_residual.h the per-point Ceres residual blocks (autodiff and structured)
+//   lqr.h          the Riccati equation of the linearisation
+//   solver.h       SolverOptions, SolverSummary, Solve() and its steps
+//   policy.h       the learned controller u(x)
+//   validation.h   errors against exact solutions, HJB residual, stability at the origin
+
+#ifndef XTFC_XTFC_H_
+#define XTFC_XTFC_H_
+
+#include "xtfc/activation.h"
+#include "xtfc/control.h"
+#include "xtfc/hjb_residual.h"
+#include "xtfc/lqr.h"
+#include "xtfc/policy.h"
+#include "xtfc/problem.h"
+#include "xtfc/sampling.h"
+#include "xtfc/solver.h"
+#include "xtfc/validation.h"
+#include "xtfc/value_model.h"
+
+#endif  // XTFC_XTFC_H_

@@ -1,0 +1,513 @@
+#include "problems/driver.h"
+
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <iomanip>
+#include <limits>
+#include <sstream>
+
+#include "ceres/types.h"
+#include "gflags/gflags.h"
+#include "glog/logging.h"
+#include "nlohmann/json.hpp"
+
+// The value model.
+DEFINE_int32(num_hidden, 100, "Hidden neurons N of the ELM.");
+DEFINE_string(activation, "swish", "Activation: swish (z sigmoid(s z)) or tanh (tanh(s z)).");
+DEFINE_double(slope, 1.0, "Activation slope s.");
+DEFINE_double(weight_scale, 1.0,
+              "Input weights ~ U(-a, a) / half width of the domain per state; this is a.");
+DEFINE_double(bias_scale, 1.0, "Biases ~ U(-b, b); this is b.");
+DEFINE_string(origin_constraint, "value_and_gradient",
+              "value (V(0) = 0, the paper) or value_and_gradient (also grad V(0) = 0).");
+DEFINE_uint64(seed, 1, "Seed of every random draw: weights, biases, collocation and "
+                       "validation points.");
+// Collocation.
+DEFINE_int32(num_points, 400, "Collocation points M.");
+DEFINE_string(sampling, "halton", "Collocation points: uniform, sobol, halton or grid.");
+// Step 1.
+DEFINE_string(warm_start, "lqr", "ELM warm start target: none, quadratic (x^T Q x) or lqr "
+                                 "(x^T P x of the linearisation).");
+DEFINE_double(warm_start_regularization, 1e-12, "Tikhonov weight of the warm-start fit.");
+DEFINE_int32(policy_iterations, 0, "Policy-iteration steps (linear solves) before Ceres.");
+// Step 2.
+DEFINE_double(regularization, 0.0, "lambda of the paper's loss: lambda ||beta||^2.");
+DEFINE_string(jacobian, "structured", "Residual Jacobian: structured (envelope theorem) or "
+                                      "autodiff (DynamicAutoDiffCostFunction).");
+DEFINE_string(minimizer, "trust_region", "Ceres minimizer: trust_region or line_search.");
+DEFINE_string(trust_region_strategy, "levenberg_marquardt",
+              "Ceres trust region strategy: levenberg_marquardt or dogleg.");
+DEFINE_string(dogleg, "traditional_dogleg", "Ceres dogleg type: traditional_dogleg or "
+                                            "subspace_dogleg.");
+DEFINE_string(linear_solver, "dense_qr",
+              "Ceres linear solver: dense_qr, dense_normal_cholesky, sparse_normal_cholesky, "
+              "cgnr, iterative_schur, sparse_schur, dense_schur.");
+DEFINE_string(dense_linear_algebra_library, "eigen", "Ceres dense linear algebra: eigen or lapack.");
+DEFINE_string(line_search_direction, "lbfgs",
+              "Ceres line search direction: lbfgs, bfgs, nonlinear_conjugate_gradient or "
+              "steepest_descent.");
+DEFINE_string(line_search, "wolfe", "Ceres line search type: wolfe or armijo.");
+DEFINE_int32(max_lbfgs_rank, 20, "Ceres L-BFGS memory.");
+DEFINE_int32(max_num_iterations, 50, "Ceres iteration limit (0: warm start only).");
+DEFINE_double(function_tolerance, 1e-15, "Ceres relative cost-change tolerance.");
+DEFINE_double(gradient_tolerance, 1e-20, "Ceres gradient tolerance.");
+DEFINE_double(parameter_tolerance, 1e-14, "Ceres relative step tolerance.");
+DEFINE_double(initial_trust_region_radius, 1e4, "Ceres initial trust region radius.");
+DEFINE_int32(num_threads, 1, "Ceres threads for residual and Jacobian evaluation.");
+DEFINE_bool(progress, false, "Print Ceres' per-iteration progress (also with --v=1).");
+// The problem.
+DEFINE_string(domain_lower, "", "Training box lower corner, n comma-separated values "
+                                "(default: the problem's).");
+DEFINE_string(domain_upper, "", "Training box upper corner (default: the problem's).");
+DEFINE_string(control_weight, "", "R, m*m comma-separated values row-major (default: the "
+                                  "problem's).");
+DEFINE_string(control_limit, "", "Control limit: none, clip or tanh (default: clip when "
+                                 "--u_max or --u_min is given, else none).");
+DEFINE_string(u_min, "", "Lower control limits, m values or one for all (default: -u_max).");
+DEFINE_string(u_max, "", "Upper control limits, m values or one for all.");
+// Outputs.
+DEFINE_string(output_dir, "", "Directory for summary.json, loss_history.csv, value_grid.csv.");
+
+namespace xtfc::driver {
+namespace {
+
+std::string Lower(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+std::string BadChoice(const char* flag, const std::string& value, const char* choices) {
+  return std::string("--") + flag + ": unknown value '" + value + "' (choices: " + choices + ")";
+}
+
+// Writes text to path via path.tmp.<pid>; the caller renames. Returns the temporary name.
+bool WriteTemporary(const std::string& path, const std::string& text, std::string* temporary,
+                    std::string* error) {
+  *temporary = path + ".tmp." + std::to_string(getpid());
+  std::ofstream out(*temporary, std::ios::binary | std::ios::trunc);
+  out << text;
+  out.close();
+  if (!out) {
+    std::remove(temporary->c_str());
+    *error = "cannot write " + *temporary + ": " + std::strerror(errno);
+    return false;
+  }
+  return true;
+}
+
+// Writes every file or none: temporaries first, then renames.
+bool WriteAll(const std::vector<std::pair<std::string, std::string>>& files, std::string* error) {
+  std::vector<std::string> temporaries;
+  for (const auto& [path, text] : files) {
+    std::string temporary;
+    if (!WriteTemporary(path, text, &temporary, error)) {
+      for (const auto& t : temporaries) std::remove(t.c_str());
+      return false;
+    }
+    temporaries.push_back(temporary);
+  }
+  for (size_t i = 0; i < files.size(); ++i) {
+    if (std::rename(temporaries[i].c_str(), files[i].first.c_str()) != 0) {
+      *error = "cannot rename " + temporaries[i] + ": " + std::strerror(errno);
+      for (size_t k = i; k < temporaries.size(); ++k) std::remove(temporaries[k].c_str());
+      return false;
+    }
+  }
+  return true;
+}
+
+nlohmann::json NumberOrNull(bool known, double value) {
+  if (!known || !std::isfinite(value)) return nullptr;
+  return value;
+}
+
+nlohmann::json Settings() {
+  nlohmann::json settings = nlohmann::json::object();
+  std::vector<gflags::CommandLineFlagInfo> flags;
+  gflags::GetAllFlags(&flags);
+  for (const auto& flag : flags) {
+    // Only this program's flags, not gflags' or glog's own.
+    if (flag.filename.find("problems/") == std::string::npos) continue;
+    if (flag.type == "bool") {
+      settings[flag.name] = flag.current_value == "true";
+    } else if (flag.type == "string") {
+      settings[flag.name] = flag.current_value;
+    } else if (flag.type == "double") {
+      settings[flag.name] = std::stod(flag.current_value);
+    } else {
+      settings[flag.name] = std::stoll(flag.current_value);
+    }
+  }
+  return settings;
+}
+
+std::string SummaryJson(const RunRecord& r) {
+  const SolverSummary& s = r.summary;
+  const ValidationReport& v = r.validation;
+  nlohmann::json j;
+  j["problem"] = r.problem;
+  j["num_states"] = r.num_states;
+  j["num_controls"] = r.num_controls;
+  j["settings"] = Settings();
+  j["timing_s"] = {{"warm_start", s.warm_start_seconds},
+                   {"policy_iteration", s.policy_iteration_seconds},
+                   {"refine", s.refine_seconds},
+                   {"total", s.total_seconds}};
+  const bool ran_ceres = r.options.ceres.max_num_iterations > 0;
+  j["solver"] = {
+      {"warm_start_cost", s.warm_start_cost},
+      {"warm_start_fit_rms", s.warm_start_fit_rms},
+      {"initial_cost", s.initial_cost},
+      {"final_cost", s.final_cost},
+      {"iterations", ran_ceres ? static_cast<int>(s.ceres.iterations.size()) - 1 : 0},
+      {"termination", ran_ceres ? Lower(ceres::TerminationTypeToString(s.ceres.termination_type))
+                                : "no_refinement"},
+      {"message", s.ceres.message},
+      {"minimizer", Lower(ceres::MinimizerTypeToString(r.options.ceres.minimizer_type))},
+      {"trust_region_strategy",
+       Lower(ceres::TrustRegionStrategyTypeToString(r.options.ceres.trust_region_strategy_type))},
+      {"line_search_direction",
+       Lower(ceres::LineSearchDirectionTypeToString(r.options.ceres.line_search_direction_type))},
+      {"linear_solver", Lower(ceres::LinearSolverTypeToString(r.options.ceres.linear_solver_type))},
+      {"jacobian", JacobianTypeToString(r.options.jacobian)},
+      {"num_points", s.num_points},
+      {"num_hidden", s.num_hidden}};
+  j["validation"] = {
+      {"points", v.points},
+      {"max_abs_residual", v.max_abs_residual},
+      {"rms_residual", v.rms_residual},
+      {"max_abs_value_error", NumberOrNull(v.has_exact_value, v.max_abs_value_error)},
+      {"rms_value_error", NumberOrNull(v.has_exact_value, v.rms_value_error)},
+      {"max_abs_control_error", NumberOrNull(v.has_exact_control, v.max_abs_control_error)},
+      {"max_abs_exact_value", NumberOrNull(v.has_exact_value, v.max_abs_exact_value)}};
+  const StabilityReport& st = r.stability;
+  nlohmann::json eigenvalues = nlohmann::json::array();
+  for (int i = 0; i < st.eigenvalues.size(); ++i) {
+    eigenvalues.push_back({st.eigenvalues[i].real(), st.eigenvalues[i].imag()});
+  }
+  j["stability"] = {{"stabilising", st.stabilising},
+                    {"closed_loop_eigenvalues", eigenvalues},
+                    {"max_real_part", st.max_real_part},
+                    {"closed_loop_drift_at_origin", st.closed_loop_drift_at_origin},
+                    {"hessian_mismatch_vs_lqr", NumberOrNull(st.lqr_available,
+                                                             st.hessian_mismatch)},
+                    {"message", st.message}};
+  return j.dump(2) + "\n";
+}
+
+std::string LossHistoryCsv(const SolverSummary& s) {
+  std::ostringstream out;
+  out << std::setprecision(17) << "iteration,cost,gradient_norm,seconds\n";
+  for (const auto& h : s.history) {
+    out << h.iteration << "," << h.cost << "," << h.gradient_norm << "," << h.seconds << "\n";
+  }
+  return out.str();
+}
+
+std::string ValueGridCsv(const RunRecord& r) {
+  std::ostringstream out;
+  out << std::setprecision(17);
+  for (int i = 0; i < r.num_states; ++i) out << "x" << i + 1 << ",";
+  out << "V,V_exact,abs_error,residual\n";
+  for (int p = 0; p < r.validation_points.rows(); ++p) {
+    for (int i = 0; i < r.num_states; ++i) out << r.validation_points(p, i) << ",";
+    for (int c = 0; c < 4; ++c) {
+      const double value = r.validation_values(p, c);
+      if (std::isfinite(value)) out << value;
+      out << (c == 3 ? "\n" : ",");
+    }
+  }
+  return out.str();
+}
+
+}  // namespace
+
+void Init(const char* usage, int* argc, char*** argv) {
+  gflags::SetUsageMessage(usage);
+  gflags::ParseCommandLineFlags(argc, argv, true);
+  google::InitGoogleLogging((*argv)[0]);
+  FLAGS_logtostderr = true;
+}
+
+int Fail(const std::string& message) {
+  std::cerr << "error: " << message << "\n";
+  return kBadInput;
+}
+
+bool ParseList(const std::string& text, std::vector<double>* values, std::string* error) {
+  values->clear();
+  std::stringstream in(text);
+  std::string item;
+  while (std::getline(in, item, ',')) {
+    char* end = nullptr;
+    const double value = std::strtod(item.c_str(), &end);
+    if (item.empty() || end == item.c_str() || *end != '\0') {
+      *error = "'" + item + "' is not a number";
+      return false;
+    }
+    values->push_back(value);
+  }
+  if (values->empty()) {
+    *error = "empty list";
+    return false;
+  }
+  return true;
+}
+
+bool ParseProblemFlags(int num_states, int num_controls, Eigen::VectorXd* lower,
+                       Eigen::VectorXd* upper, Eigen::MatrixXd* control_weight,
+                       ControlLimitType* limit_type, Eigen::VectorXd* u_min,
+                       Eigen::VectorXd* u_max, std::string* error) {
+  std::vector<double> values;
+  auto vector_flag = [&](const char* name, const std::string& text, int size, bool broadcast,
+                         Eigen::VectorXd* out) {
+    if (text.empty()) return true;
+    std::string reason;
+    if (!ParseList(text, &values, &reason)) {
+      *error = std::string("--") + name + ": " + reason;
+      return false;
+    }
+    if (broadcast && values.size() == 1) values.assign(size, values[0]);
+    if (static_cast<int>(values.size()) != size) {
+      *error = std::string("--") + name + ": expected " + std::to_string(size) + " values, got " +
+               std::to_string(values.size());
+      return false;
+    }
+    *out = Eigen::Map<Eigen::VectorXd>(values.data(), size);
+    return true;
+  };
+  if (!vector_flag("domain_lower", FLAGS_domain_lower, num_states, false, lower) ||
+      !vector_flag("domain_upper", FLAGS_domain_upper, num_states, false, upper)) {
+    return false;
+  }
+  std::string reason;
+  if (!internal::ValidateDomain(*lower, *upper, &reason)) {
+    *error = "--domain_lower/--domain_upper: " + reason;
+    return false;
+  }
+  if (!FLAGS_control_weight.empty()) {
+    Eigen::VectorXd r;
+    if (!vector_flag("control_weight", FLAGS_control_weight, num_controls * num_controls, false,
+                     &r)) {
+      return false;
+    }
+    *control_weight = Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
+                                               Eigen::RowMajor>>(r.data(), num_controls,
+                                                                 num_controls);
+    if (!internal::ValidateControlWeight(*control_weight, &reason)) {
+      *error = "--control_weight: " + reason;
+      return false;
+    }
+  }
+  const bool has_bounds = !FLAGS_u_max.empty() || !FLAGS_u_min.empty();
+  if (!vector_flag("u_max", FLAGS_u_max, num_controls, true, u_max) ||
+      !vector_flag("u_min", FLAGS_u_min, num_controls, true, u_min)) {
+    return false;
+  }
+  if (!FLAGS_u_max.empty() && FLAGS_u_min.empty()) *u_min = -*u_max;
+  if (!FLAGS_u_min.empty() && FLAGS_u_max.empty()) *u_max = -*u_min;
+  if (!FLAGS_control_limit.empty()) {
+    if (!StringToControlLimitType(FLAGS_control_limit, limit_type)) {
+      *error = BadChoice("control_limit", FLAGS_control_limit, "none, clip, tanh");
+      return false;
+    }
+  } else if (has_bounds) {
+    *limit_type = ControlLimitType::kClip;
+  }
+  if (*limit_type != ControlLimitType::kNone && !has_bounds &&
+      !(u_max->allFinite() && u_min->allFinite())) {
+    *error = "--control_limit=" + FLAGS_control_limit + " needs --u_max (and optionally --u_min)";
+    return false;
+  }
+  if (!internal::ValidateControlLimits(*limit_type, *u_min, *u_max, *control_weight, &reason)) {
+    *error = "--u_min/--u_max: " + reason;
+    return false;
+  }
+  return true;
+}
+
+bool OptionsFromFlags(SolverOptions* options, std::string* error) {
+  ValueModelOptions& model = options->model;
+  model.num_hidden = FLAGS_num_hidden;
+  if (!StringToActivation(FLAGS_activation, &model.activation)) {
+    *error = BadChoice("activation", FLAGS_activation, "swish, tanh");
+    return false;
+  }
+  model.slope = FLAGS_slope;
+  model.weight_scale = FLAGS_weight_scale;
+  model.bias_scale = FLAGS_bias_scale;
+  if (!StringToOriginConstraint(FLAGS_origin_constraint, &model.origin_constraint)) {
+    *error = BadChoice("origin_constraint", FLAGS_origin_constraint, "value, value_and_gradient");
+    return false;
+  }
+  model.seed = DeriveSeed(FLAGS_seed, 0);
+  options->sampling_seed = DeriveSeed(FLAGS_seed, 1);
+  options->num_points = FLAGS_num_points;
+  if (!StringToSampling(FLAGS_sampling, &options->sampling)) {
+    *error = BadChoice("sampling", FLAGS_sampling, "uniform, sobol, halton, grid");
+    return false;
+  }
+  if (!StringToWarmStart(FLAGS_warm_start, &options->warm_start)) {
+    *error = BadChoice("warm_start", FLAGS_warm_start, "none, quadratic, lqr");
+    return false;
+  }
+  options->warm_start_regularization = FLAGS_warm_start_regularization;
+  options->policy_iterations = FLAGS_policy_iterations;
+  options->regularization = FLAGS_regularization;
+  if (!StringToJacobianType(FLAGS_jacobian, &options->jacobian)) {
+    *error = BadChoice("jacobian", FLAGS_jacobian, "structured, autodiff");
+    return false;
+  }
+  ceres::Solver::Options& c = options->ceres;
+  if (!ceres::StringToMinimizerType(FLAGS_minimizer, &c.minimizer_type)) {
+    *error = BadChoice("minimizer", FLAGS_minimizer, "trust_region, line_search");
+    return false;
+  }
+  if (!ceres::StringToTrustRegionStrategyType(FLAGS_trust_region_strategy,
+                                              &c.trust_region_strategy_type)) {
+    *error = BadChoice("trust_region_strategy", FLAGS_trust_region_strategy,
+                       "levenberg_marquardt, dogleg");
+    return false;
+  }
+  if (!ceres::StringToDoglegType(FLAGS_dogleg, &c.dogleg_type)) {
+    *error = BadChoice("dogleg", FLAGS_dogleg, "traditional_dogleg, subspace_dogleg");
+    return false;
+  }
+  if (!ceres::StringToLinearSolverType(FLAGS_linear_solver, &c.linear_solver_type)) {
+    *error = BadChoice("linear_solver", FLAGS_linear_solver,
+                       "dense_qr, dense_normal_cholesky, sparse_normal_cholesky, cgnr, "
+                       "dense_schur, sparse_schur, iterative_schur");
+    return false;
+  }
+  if (!ceres::StringToDenseLinearAlgebraLibraryType(FLAGS_dense_linear_algebra_library,
+                                                    &c.dense_linear_algebra_library_type)) {
+    *error = BadChoice("dense_linear_algebra_library", FLAGS_dense_linear_algebra_library,
+                       "eigen, lapack");
+    return false;
+  }
+  if (!ceres::StringToLineSearchDirectionType(FLAGS_line_search_direction,
+                                              &c.line_search_direction_type)) {
+    *error = BadChoice("line_search_direction", FLAGS_line_search_direction,
+                       "lbfgs, bfgs, nonlinear_conjugate_gradient, steepest_descent");
+    return false;
+  }
+  if (!ceres::StringToLineSearchType(FLAGS_line_search, &c.line_search_type)) {
+    *error = BadChoice("line_search", FLAGS_line_search, "wolfe, armijo");
+    return false;
+  }
+  c.max_lbfgs_rank = FLAGS_max_lbfgs_rank;
+  if (FLAGS_max_num_iterations < 0) {
+    *error = "--max_num_iterations: must be non-negative, got " +
+             std::to_string(FLAGS_max_num_iterations);
+    return false;
+  }
+  if (FLAGS_num_threads < 1) {
+    *error = "--num_threads: must be at least 1, got " + std::to_string(FLAGS_num_threads);
+    return false;
+  }
+  c.max_num_iterations = FLAGS_max_num_iterations;
+  c.function_tolerance = FLAGS_function_tolerance;
+  c.gradient_tolerance = FLAGS_gradient_tolerance;
+  c.parameter_tolerance = FLAGS_parameter_tolerance;
+  c.initial_trust_region_radius = FLAGS_initial_trust_region_radius;
+  c.num_threads = FLAGS_num_threads;
+  c.minimizer_progress_to_stdout = FLAGS_progress || VLOG_IS_ON(1);
+  if (c.minimizer_progress_to_stdout) c.logging_type = ceres::PER_MINIMIZER_ITERATION;
+  std::string reason;
+  if (!options->IsValid(&reason)) {
+    // IsValid names the option, which is also the flag's name.
+    *error = (reason.rfind("ceres: ", 0) == 0 ? reason : "--" + reason);
+    return false;
+  }
+  return true;
+}
+
+bool PrepareOutputDirectory(std::string* error) {
+  if (FLAGS_output_dir.empty()) return true;
+  const std::string& dir = FLAGS_output_dir;
+  struct stat info;
+  if (stat(dir.c_str(), &info) != 0) {
+    if (mkdir(dir.c_str(), 0755) != 0) {
+      *error = "--output_dir: cannot create " + dir + ": " + std::strerror(errno);
+      return false;
+    }
+  } else if (!S_ISDIR(info.st_mode)) {
+    *error = "--output_dir: " + dir + " exists and is not a directory";
+    return false;
+  }
+  if (access(dir.c_str(), W_OK | X_OK) != 0) {
+    *error = "--output_dir: " + dir + " is not writable: " + std::strerror(errno);
+    return false;
+  }
+  return true;
+}
+
+int Report(const RunRecord& r) {
+  const SolverSummary& s = r.summary;
+  const ValidationReport& v = r.validation;
+  const StabilityReport& st = r.stability;
+  const SolverOptions& o = r.options;
+  std::ostringstream out;
+  out << std::setprecision(3);
+  out << "xtfc " << r.problem << ": " << s.num_hidden << " neurons ("
+      << ActivationToString(o.model.activation) << ", slope " << o.model.slope << ", "
+      << OriginConstraintToString(o.model.origin_constraint) << "), " << s.num_points << " "
+      << SamplingToString(o.sampling) << " points\n";
+  out << "  warm start " << WarmStartToString(o.warm_start) << "    " << s.warm_start_seconds
+      << " s, cost " << s.warm_start_cost << "\n";
+  if (o.policy_iterations > 0) {
+    out << "  policy iteration   " << o.policy_iterations << " steps, "
+        << s.policy_iteration_seconds << " s, cost " << s.initial_cost << "\n";
+  }
+  if (o.ceres.max_num_iterations > 0) {
+    const std::string method =
+        o.ceres.minimizer_type == ceres::TRUST_REGION
+            ? Lower(ceres::TrustRegionStrategyTypeToString(o.ceres.trust_region_strategy_type)) +
+                  ", " + Lower(ceres::LinearSolverTypeToString(o.ceres.linear_solver_type))
+            : Lower(ceres::LineSearchDirectionTypeToString(o.ceres.line_search_direction_type));
+    out << "  refinement         " << s.refine_seconds << " s, "
+        << static_cast<int>(s.ceres.iterations.size()) - 1 << " iterations (" << method << ", "
+        << JacobianTypeToString(o.jacobian) << " Jacobian)\n"
+        << "  cost               " << s.initial_cost << " -> " << s.final_cost << " ("
+        << Lower(ceres::TerminationTypeToString(s.ceres.termination_type)) << ")\n";
+  }
+  out << "  total              " << s.total_seconds << " s\n";
+  out << "validation on " << v.points << " held-out points\n";
+  out << "  HJB residual       max " << v.max_abs_residual << ", rms " << v.rms_residual << "\n";
+  if (v.has_exact_value) {
+    out << "  |V - V*|           max " << v.max_abs_value_error << ", rms " << v.rms_value_error
+        << " (max |V*| " << v.max_abs_exact_value << ")\n";
+  }
+  if (v.has_exact_control) {
+    out << "  |u - u*|           max " << v.max_abs_control_error << "\n";
+  }
+  out << "  closed loop at 0   max Re(eig) " << st.max_real_part;
+  if (st.lqr_available) out << ", |Hess V/2 - P_lqr|/|P| " << st.hessian_mismatch;
+  out << ": " << (st.stabilising ? "stabilising" : "NOT stabilising") << "\n";
+  std::cout << out.str();
+  if (!st.stabilising) {
+    std::cerr << "warning: the result is not the stabilising solution of the HJB: " << st.message
+              << "\n";
+  }
+
+  if (!FLAGS_output_dir.empty()) {
+    const std::string dir = FLAGS_output_dir + "/";
+    std::string error;
+    if (!WriteAll({{dir + "summary.json", SummaryJson(r)},
+                   {dir + "loss_history.csv", LossHistoryCsv(s)},
+                   {dir + "value_grid.csv", ValueGridCsv(r)}},
+                  &error)) {
+      return Fail("--output_dir: " + error);
+    }
+    std::cout << "wrote " << dir << "{summary.json, loss_history.csv, value_grid.csv}\n";
+  }
+  return st.stabilising ? kSuccess : kNotStabilising;
+}
+
+}  // namespace xtfc::driver

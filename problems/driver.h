@@ -1,0 +1,117 @@
+// The shared driver behind every problem's executable: flags in, one Solve(), results out.
+//
+// A driver's main builds its problem struct (ApplyProblemFlags for the flags every problem has,
+// then its own), and returns Run(name, problem). Run owns the solver flags, named as Ceres names
+// them, validates every flag before any work, solves, validates the result on held-out points,
+// prints a one-screen summary and, with --output_dir, writes summary.json, loss_history.csv and
+// value_grid.csv, each through a temporary file renamed into place only after everything worked.
+//
+// Exit codes: 0 success; 1 bad input (flags, problem, output directory); 2 the solve failed;
+// 3 the result is not the stabilising solution of the HJB (outputs are still written).
+
+#ifndef XTFC_PROBLEMS_DRIVER_H_
+#define XTFC_PROBLEMS_DRIVER_H_
+
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "xtfc/xtfc.h"
+
+namespace xtfc::driver {
+
+enum ExitCode { kSuccess = 0, kBadInput = 1, kSolveFailed = 2, kNotStabilising = 3 };
+
+// Parses the command line (gflags) and starts glog. Unknown flags exit with a message.
+void Init(const char* usage, int* argc, char*** argv);
+
+// Prints "error: <message>" on stderr and returns kBadInput.
+int Fail(const std::string& message);
+
+// Comma-separated doubles; false with a reason on malformed input.
+bool ParseList(const std::string& text, std::vector<double>* values, std::string* error);
+
+// The flags every problem shares, without a problem type: --domain_lower/--domain_upper,
+// --control_weight, --control_limit, --u_min/--u_max. Each output is left untouched when its
+// flag is not set.
+bool ParseProblemFlags(int num_states, int num_controls, Eigen::VectorXd* lower,
+                       Eigen::VectorXd* upper, Eigen::MatrixXd* control_weight,
+                       ControlLimitType* limit_type, Eigen::VectorXd* u_min,
+                       Eigen::VectorXd* u_max, std::string* error);
+
+template <typename Problem>
+bool ApplyProblemFlags(Problem* problem, std::string* error) {
+  constexpr int n = Problem::kNumStates;
+  constexpr int m = Problem::kNumControls;
+  Eigen::VectorXd lower = problem->domain.lower;
+  Eigen::VectorXd upper = problem->domain.upper;
+  Eigen::MatrixXd r = problem->control_weight;
+  ControlLimits<m> limits = GetControlLimits(*problem);
+  Eigen::VectorXd u_min = limits.lower;
+  Eigen::VectorXd u_max = limits.upper;
+  if (!ParseProblemFlags(n, m, &lower, &upper, &r, &limits.type, &u_min, &u_max, error)) {
+    return false;
+  }
+  problem->domain.lower = lower;
+  problem->domain.upper = upper;
+  problem->control_weight = r;
+  limits.lower = u_min;
+  limits.upper = u_max;
+  if constexpr (internal::HasControlLimits<Problem>::value) {
+    problem->control_limits = limits;
+  } else if (limits.type != ControlLimitType::kNone) {
+    *error = "--control_limit: this problem has no control limits";
+    return false;
+  }
+  if (!ValidateProblem(*problem, error)) return false;
+  return true;
+}
+
+// Everything the non-template part needs to report a run.
+struct RunRecord {
+  std::string problem;
+  int num_states = 0;
+  int num_controls = 0;
+  SolverOptions options;
+  SolverSummary summary;
+  ValidationReport validation;
+  StabilityReport stability;
+  PointMatrix validation_points;
+  Eigen::MatrixXd validation_values;  // Validate()'s per-point columns
+};
+
+// Flags to options; false with "--flag: reason".
+bool OptionsFromFlags(SolverOptions* options, std::string* error);
+// Creates --output_dir if needed and checks it is writable (before any work is done).
+bool PrepareOutputDirectory(std::string* error);
+// Human summary on stdout; files under --output_dir. Returns the exit code.
+int Report(const RunRecord& record);
+
+template <typename Problem>
+int Run(const std::string& name, const Problem& problem) {
+  RunRecord record;
+  record.problem = name;
+  record.num_states = Problem::kNumStates;
+  record.num_controls = Problem::kNumControls;
+  std::string error;
+  if (!ValidateProblem(problem, &error)) return Fail(error);
+  if (!OptionsFromFlags(&record.options, &error)) return Fail(error);
+  if (!PrepareOutputDirectory(&error)) return Fail(error);
+
+  ValueModel model;
+  if (!Solve(problem, record.options, &model, &record.summary)) {
+    std::cerr << "error: " << record.summary.message << "\n";
+    return kSolveFailed;
+  }
+  record.validation_points = ValidationPoints(problem.domain.lower, problem.domain.upper,
+                                              record.options.model.seed);
+  record.validation =
+      Validate(problem, model, record.validation_points, &record.validation_values);
+  record.stability = CheckStability(problem, model);
+  return Report(record);
+}
+
+}  // namespace xtfc::driver
+
+#endif  // XTFC_PROBLEMS_DRIVER_H_

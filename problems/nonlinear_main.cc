@@ -1,0 +1,19 @@
+// xtfc_nonlinear: Problem 2 of the paper, a nonlinear benchmark with V* = 1/2 x1^2 + x2^2.
+//
+//   xtfc_nonlinear [solver flags]
+//   xtfc_nonlinear --u_max=0.5     # the paper's constrained case (clipped control)
+
+#include "gflags/gflags.h"
+#include "problems/driver.h"
+#include "problems/nonlinear.h"
+
+int main(int argc, char** argv) {
+  xtfc::driver::Init(
+      "Learns the optimal feedback controller of the paper's nonlinear benchmark (Problem 2) "
+      "from the HJB equation with X-TFC and Ceres.\nUsage: xtfc_nonlinear [flags]",
+      &argc, &argv);
+  xtfc::Nonlinear problem;
+  std::string error;
+  if (!xtfc::driver::ApplyProblemFlags(&problem, &error)) return xtfc::driver::Fail(error);
+  return xtfc::driver::Run("nonlinear", problem);
+}

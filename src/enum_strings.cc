@@ -1,0 +1,80 @@
+#include "src/enum_strings.h"
+
+#include "xtfc/activation.h"
+#include "xtfc/control.h"
+#include "xtfc/hjb_residual.h"
+#include "xtfc/sampling.h"
+#include "xtfc/solver.h"
+#include "xtfc/value_model.h"
+
+namespace xtfc {
+namespace {
+
+const std::pair<const char*, Activation> kActivations[] = {
+    {"swish", Activation::kSwish},
+    {"tanh", Activation::kTanh},
+};
+const std::pair<const char*, OriginConstraint> kOriginConstraints[] = {
+    {"value", OriginConstraint::kValue},
+    {"value_and_gradient", OriginConstraint::kValueAndGradient},
+};
+const std::pair<const char*, ControlLimitType> kControlLimitTypes[] = {
+    {"none", ControlLimitType::kNone},
+    {"clip", ControlLimitType::kClip},
+    {"tanh", ControlLimitType::kTanh},
+};
+const std::pair<const char*, Sampling> kSamplings[] = {
+    {"uniform", Sampling::kUniform},
+    {"sobol", Sampling::kSobol},
+    {"halton", Sampling::kHalton},
+    {"grid", Sampling::kGrid},
+};
+const std::pair<const char*, JacobianType> kJacobianTypes[] = {
+    {"structured", JacobianType::kStructured},
+    {"autodiff", JacobianType::kAutoDiff},
+};
+const std::pair<const char*, WarmStart> kWarmStarts[] = {
+    {"none", WarmStart::kNone},
+    {"quadratic", WarmStart::kQuadratic},
+    {"lqr", WarmStart::kLqr},
+};
+
+}  // namespace
+
+bool StringToActivation(std::string value, Activation* out) {
+  return internal::LookUp(std::move(value), kActivations, out);
+}
+const char* ActivationToString(Activation value) { return internal::NameOf(value, kActivations); }
+
+bool StringToOriginConstraint(std::string value, OriginConstraint* out) {
+  return internal::LookUp(std::move(value), kOriginConstraints, out);
+}
+const char* OriginConstraintToString(OriginConstraint value) {
+  return internal::NameOf(value, kOriginConstraints);
+}
+
+bool StringToControlLimitType(std::string value, ControlLimitType* out) {
+  return internal::LookUp(std::move(value), kControlLimitTypes, out);
+}
+const char* ControlLimitTypeToString(ControlLimitType value) {
+  return internal::NameOf(value, kControlLimitTypes);
+}
+
+bool StringToSampling(std::string value, Sampling* out) {
+  return internal::LookUp(std::move(value), kSamplings, out);
+}
+const char* SamplingToString(Sampling value) { return internal::NameOf(value, kSamplings); }
+
+bool StringToJacobianType(std::string value, JacobianType* out) {
+  return internal::LookUp(std::move(value), kJacobianTypes, out);
+}
+const char* JacobianTypeToString(JacobianType value) {
+  return internal::NameOf(value, kJacobianTypes);
+}
+
+bool StringToWarmStart(std::string value, WarmStart* out) {
+  return internal::LookUp(std::move(value), kWarmStarts, out);
+}
+const char* WarmStartToString(WarmStart value) { return internal::NameOf(value, kWarmStarts); }
+
+}  // namespace xtfc

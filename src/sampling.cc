@@ -1,0 +1,145 @@
+#include "xtfc/sampling.h"
+
+#include <cmath>
+#include <random>
+
+#include "boost/random/sobol.hpp"
+#include "glog/logging.h"
+
+namespace xtfc {
+namespace {
+
+// Radical inverse of index in the given base: the Halton coordinate.
+double RadicalInverse(uint64_t index, int base) {
+  double inverse = 1.0 / base;
+  double scale = inverse;
+  double value = 0;
+  while (index > 0) {
+    value += static_cast<double>(index % base) * scale;
+    index /= base;
+    scale *= inverse;
+  }
+  return value;
+}
+
+int NthPrime(int k) {
+  int count = 0;
+  for (int candidate = 2;; ++candidate) {
+    bool prime = true;
+    for (int d = 2; d * d <= candidate; ++d) {
+      if (candidate % d == 0) {
+        prime = false;
+        break;
+      }
+    }
+    if (prime && count++ == k) return candidate;
+  }
+}
+
+// Rows of unit-cube points mapped onto the box.
+void MapToBox(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper, PointMatrix* points) {
+  for (int i = 0; i < points->rows(); ++i) {
+    for (int c = 0; c < points->cols(); ++c) {
+      (*points)(i, c) = lower[c] + (upper[c] - lower[c]) * (*points)(i, c);
+    }
+  }
+}
+
+// Cranley-Patterson rotation: a seeded shift modulo 1, one per coordinate.
+void Shift(uint64_t seed, PointMatrix* unit) {
+  std::mt19937_64 engine(seed);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  for (int c = 0; c < unit->cols(); ++c) {
+    const double shift = uniform(engine);
+    for (int i = 0; i < unit->rows(); ++i) {
+      double v = (*unit)(i, c) + shift;
+      (*unit)(i, c) = v - std::floor(v);
+    }
+  }
+}
+
+}  // namespace
+
+uint64_t DeriveSeed(uint64_t seed, uint64_t stream) {
+  uint64_t z = seed + 0x9e3779b97f4a7c15ULL * (stream + 1);
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  return z ^ (z >> 31);
+}
+
+PointMatrix SamplePoints(Sampling sampling, const Eigen::VectorXd& lower,
+                         const Eigen::VectorXd& upper, int count, uint64_t seed) {
+  const int n = static_cast<int>(lower.size());
+  CHECK_GT(count, 0);
+  CHECK_EQ(upper.size(), n);
+  PointMatrix unit;
+  switch (sampling) {
+    case Sampling::kUniform: {
+      unit.resize(count, n);
+      std::mt19937_64 engine(seed);
+      std::uniform_real_distribution<double> uniform(0.0, 1.0);
+      for (int i = 0; i < count; ++i) {
+        for (int c = 0; c < n; ++c) unit(i, c) = uniform(engine);
+      }
+      break;
+    }
+    case Sampling::kSobol: {
+      unit.resize(count, n);
+      boost::random::sobol engine(n);
+      const double range = static_cast<double>(engine.max() - engine.min()) + 1.0;
+      engine.discard(n);  // the first Sobol' point is the cube's corner
+      for (int i = 0; i < count; ++i) {
+        for (int c = 0; c < n; ++c) unit(i, c) = static_cast<double>(engine() - engine.min()) / range;
+      }
+      Shift(seed, &unit);
+      break;
+    }
+    case Sampling::kHalton: {
+      unit.resize(count, n);
+      for (int c = 0; c < n; ++c) {
+        const int base = NthPrime(c);
+        for (int i = 0; i < count; ++i) unit(i, c) = RadicalInverse(i + 1, base);
+      }
+      Shift(seed, &unit);
+      break;
+    }
+    case Sampling::kGrid: {
+      int k = std::max(1, static_cast<int>(std::floor(std::pow(count, 1.0 / n) + 1e-9)));
+      int total = 1;
+      for (int c = 0; c < n; ++c) total *= k;
+      unit.resize(total, n);
+      for (int i = 0; i < total; ++i) {
+        int rest = i;
+        for (int c = 0; c < n; ++c) {
+          unit(i, c) = (rest % k + 0.5) / k;
+          rest /= k;
+        }
+      }
+      break;
+    }
+  }
+  MapToBox(lower, upper, &unit);
+  return unit;
+}
+
+PointMatrix ValidationPoints(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
+                             uint64_t seed) {
+  const int n = static_cast<int>(lower.size());
+  if (n >= 3) {
+    return SamplePoints(Sampling::kUniform, lower, upper, 20000, DeriveSeed(seed, 1000));
+  }
+  constexpr int kPerAxis = 101;
+  const int total = n == 1 ? kPerAxis : kPerAxis * kPerAxis;
+  PointMatrix unit(total, n);
+  for (int i = 0; i < total; ++i) {
+    int rest = i;
+    for (int c = 0; c < n; ++c) {
+      unit(i, c) = static_cast<double>(rest % kPerAxis) / (kPerAxis - 1);
+      rest /= kPerAxis;
+    }
+  }
+  MapToBox(lower, upper, &unit);
+  return unit;
+}
+
+}  // namespace xtfc

@@ -1,0 +1,150 @@
+#include <cmath>
+#include <sstream>
+#include <vector>
+
+#include "xtfc/solver.h"
+
+extern "C" {
+// LAPACK: least squares by QR (TRANS = 'N', full-rank overdetermined case).
+void dgels_(const char* trans, const int* m, const int* n, const int* nrhs, double* a,
+            const int* lda, double* b, const int* ldb, double* work, const int* lwork, int* info);
+}
+
+namespace xtfc {
+
+SolverOptions::SolverOptions() {
+  ceres.minimizer_type = ceres::TRUST_REGION;
+  ceres.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
+  ceres.linear_solver_type = ceres::DENSE_QR;
+  ceres.max_num_iterations = 50;
+  // Ceres' defaults (1e-6, 1e-10, 1e-8) stop at the accuracy of a photo-reconstruction; an HJB
+  // residual near double precision needs all three tight. function_tolerance is relative.
+  ceres.function_tolerance = 1e-15;
+  ceres.gradient_tolerance = 1e-20;
+  ceres.parameter_tolerance = 1e-14;
+  // From a good warm start the Gauss-Newton step is nearly exact; Ceres' 1e4 radius was found
+  // to waste rejected steps, while this one is accepted from the first iteration and grows.
+  ceres.initial_trust_region_radius = 1e4;
+  ceres.logging_type = ceres::SILENT;
+  ceres.num_threads = 1;
+}
+
+namespace {
+
+bool CheckTolerance(const char* name, double value, std::string* error) {
+  if (std::isnan(value) || value < 0) {
+    std::ostringstream out;
+    out << name << " must be a non-negative number, got " << value;
+    *error = out.str();
+    return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+bool SolverOptions::IsValid(std::string* error) const {
+  if (!model.IsValid(error)) return false;
+  if (num_points <= 0) {
+    *error = "num_points must be positive, got " + std::to_string(num_points);
+    return false;
+  }
+  if (policy_iterations < 0) {
+    *error = "policy_iterations must be non-negative, got " + std::to_string(policy_iterations);
+    return false;
+  }
+  if (!CheckTolerance("regularization", regularization, error) ||
+      !CheckTolerance("warm_start_regularization", warm_start_regularization, error) ||
+      !CheckTolerance("function_tolerance", ceres.function_tolerance, error) ||
+      !CheckTolerance("gradient_tolerance", ceres.gradient_tolerance, error) ||
+      !CheckTolerance("parameter_tolerance", ceres.parameter_tolerance, error)) {
+    return false;
+  }
+  if (!std::isfinite(regularization) || !std::isfinite(warm_start_regularization)) {
+    *error = "regularization must be finite";
+    return false;
+  }
+  if (!(ceres.initial_trust_region_radius > 0) ||
+      !std::isfinite(ceres.initial_trust_region_radius)) {
+    std::ostringstream out;
+    out << "initial_trust_region_radius must be positive and finite, got "
+        << ceres.initial_trust_region_radius;
+    *error = out.str();
+    return false;
+  }
+  std::string ceres_error;
+  if (!ceres.IsValid(&ceres_error)) {
+    *error = "ceres: " + ceres_error;
+    return false;
+  }
+  return true;
+}
+
+std::string SolverSummary::BriefReport() const {
+  std::ostringstream out;
+  out << "xtfc: " << num_hidden << " neurons, " << num_points << " points\n"
+      << "  warm start   " << warm_start_seconds << " s, fit rms " << warm_start_fit_rms
+      << ", cost " << warm_start_cost << "\n";
+  if (policy_iteration_seconds > 0) {
+    out << "  policy iter  " << policy_iteration_seconds << " s, cost " << initial_cost << "\n";
+  }
+  out << "  refinement   " << refine_seconds << " s, " << ceres.iterations.size()
+      << " iterations, cost " << initial_cost << " -> " << final_cost << "\n"
+      << "  ceres        " << ceres.message << "\n"
+      << "  total        " << total_seconds << " s";
+  if (!success) out << "\n  FAILED: " << message;
+  return out.str();
+}
+
+namespace internal {
+
+bool RegularizedLeastSquares(Eigen::MatrixXd a, const Eigen::VectorXd& b, double mu,
+                             Eigen::VectorXd* x, std::string* error) {
+  const int rows = static_cast<int>(a.rows());
+  const int cols = static_cast<int>(a.cols());
+  CHECK_EQ(b.size(), rows);
+  // Stack sqrt(mu) I under a so that one QR solves the Tikhonov problem without forming the
+  // normal equations, whose condition number is the square of a's.
+  const int stacked_rows = mu > 0 ? rows + cols : rows;
+  if (stacked_rows < cols) {
+    *error = "least squares with fewer equations (" + std::to_string(rows) +
+             ") than unknowns (" + std::to_string(cols) + ") needs a positive regularization";
+    return false;
+  }
+  Eigen::MatrixXd stacked(stacked_rows, cols);
+  stacked.topRows(rows) = a;
+  Eigen::VectorXd rhs = Eigen::VectorXd::Zero(stacked_rows);
+  rhs.head(rows) = b;
+  if (mu > 0) {
+    stacked.bottomRows(cols) = std::sqrt(mu) * Eigen::MatrixXd::Identity(cols, cols);
+  }
+  a.resize(0, 0);
+  const int one = 1;
+  int info = 0;
+  int lwork = -1;
+  double query = 0;
+  dgels_("N", &stacked_rows, &cols, &one, stacked.data(), &stacked_rows, rhs.data(),
+         &stacked_rows, &query, &lwork, &info);
+  lwork = static_cast<int>(query);
+  std::vector<double> work(std::max(1, lwork));
+  dgels_("N", &stacked_rows, &cols, &one, stacked.data(), &stacked_rows, rhs.data(),
+         &stacked_rows, work.data(), &lwork, &info);
+  if (info != 0) {
+    *error = info > 0 ? "least squares matrix is rank deficient; raise the regularization"
+                      : "LAPACK dgels failed (info " + std::to_string(info) + ")";
+    return false;
+  }
+  *x = rhs.head(cols);
+  if (!x->allFinite()) {
+    *error = "least squares solution is not finite; raise the regularization";
+    return false;
+  }
+  return true;
+}
+
+Eigen::VectorXd InputScale(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper) {
+  return lower.cwiseAbs().cwiseMax(upper.cwiseAbs());
+}
+
+}  // namespace internal
+}  // namespace xtfc

@@ -1,0 +1,85 @@
+#include "xtfc/value_model.h"
+
+#include <cmath>
+#include <random>
+#include <sstream>
+
+namespace xtfc {
+
+bool ValueModelOptions::IsValid(std::string* error) const {
+  std::ostringstream out;
+  if (num_hidden <= 0) {
+    out << "num_hidden must be positive, got " << num_hidden;
+  } else if (!(std::isfinite(slope) && slope > 0)) {
+    out << "activation slope must be positive and finite, got " << slope;
+  } else if (!(std::isfinite(weight_scale) && weight_scale > 0)) {
+    out << "weight_scale must be positive and finite, got " << weight_scale;
+  } else if (!(std::isfinite(bias_scale) && bias_scale >= 0)) {
+    out << "bias_scale must be non-negative and finite, got " << bias_scale;
+  } else {
+    return true;
+  }
+  *error = out.str();
+  return false;
+}
+
+ValueModel::ValueModel(const ValueModelOptions& options, const Eigen::VectorXd& input_scale)
+    : options_(options) {
+  const int n = static_cast<int>(input_scale.size());
+  const int num_hidden = options.num_hidden;
+  CHECK_GT(n, 0);
+  CHECK_GT(num_hidden, 0);
+  // mt19937_64 and a fixed draw order (w row by row, then b) make the draw a function of the
+  // seed alone.
+  std::mt19937_64 engine(options.seed);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  weights_.resize(num_hidden, n);
+  biases_.resize(num_hidden);
+  for (int j = 0; j < num_hidden; ++j) {
+    for (int i = 0; i < n; ++i) {
+      CHECK_GT(input_scale[i], 0.0);
+      weights_(j, i) = options.weight_scale * unit(engine) / input_scale[i];
+    }
+  }
+  for (int j = 0; j < num_hidden; ++j) biases_[j] = options.bias_scale * unit(engine);
+  beta_ = Eigen::VectorXd::Zero(num_hidden);
+  CacheOriginTerms();
+}
+
+ValueModel::ValueModel(const ValueModelOptions& options, const Eigen::MatrixXd& weights,
+                       const Eigen::VectorXd& biases, const Eigen::VectorXd& beta)
+    : options_(options), weights_(weights), biases_(biases), beta_(beta) {
+  CHECK_EQ(weights.rows(), biases.size());
+  CHECK_EQ(weights.rows(), beta.size());
+  options_.num_hidden = static_cast<int>(weights.rows());
+  CacheOriginTerms();
+}
+
+void ValueModel::CacheOriginTerms() {
+  const int num_hidden = this->num_hidden();
+  sigma_at_origin_.resize(num_hidden);
+  slope_at_origin_.resize(num_hidden);
+  const bool gradient = options_.origin_constraint == OriginConstraint::kValueAndGradient;
+  for (int j = 0; j < num_hidden; ++j) {
+    sigma_at_origin_[j] = ActivationValue(options_.activation, options_.slope, biases_[j]);
+    slope_at_origin_[j] =
+        gradient ? ActivationDerivative(options_.activation, options_.slope, biases_[j]) : 0.0;
+  }
+}
+
+void ValueModel::Features(const double* x, double* phi) const {
+  for (int j = 0; j < num_hidden(); ++j) {
+    const double z = PreActivation(j, x);
+    phi[j] = ActivationValue(options_.activation, options_.slope, z) - sigma_at_origin_[j] -
+             slope_at_origin_[j] * (z - biases_[j]);
+  }
+}
+
+void ValueModel::FeatureSlopes(const double* x, double* d) const {
+  for (int j = 0; j < num_hidden(); ++j) {
+    d[j] = ActivationDerivative(options_.activation, options_.slope, PreActivation(j, x)) -
+           slope_at_origin_[j];
+  }
+}
+
+}  // namespace xtfc
