@@ -17,28 +17,34 @@
 #include "glog/logging.h"
 #include "nlohmann/json.hpp"
 
+namespace {
+// The flags' defaults are the library's: one source of truth.
+const xtfc::SolverOptions kDefaults;
+}  // namespace
+
 // The value model.
-DEFINE_int32(num_hidden, 100, "Hidden neurons N of the ELM.");
-DEFINE_string(activation, "swish", "Activation: swish (z sigmoid(s z)) or tanh (tanh(s z)).");
-DEFINE_double(slope, 1.0, "Activation slope s.");
-DEFINE_double(weight_scale, 1.0,
+DEFINE_int32(num_hidden, kDefaults.model.num_hidden, "Hidden neurons N of the ELM.");
+DEFINE_string(activation, xtfc::ActivationToString(kDefaults.model.activation), "Activation: swish (z sigmoid(s z)) or tanh (tanh(s z)).");
+DEFINE_double(slope, kDefaults.model.slope, "Activation slope s.");
+DEFINE_double(weight_scale, kDefaults.model.weight_scale,
               "Input weights ~ U(-a, a) / half width of the domain per state; this is a.");
-DEFINE_double(bias_scale, 1.0, "Biases ~ U(-b, b); this is b.");
-DEFINE_string(origin_constraint, "value_and_gradient",
+DEFINE_double(bias_scale, kDefaults.model.bias_scale, "Biases ~ U(-b, b); this is b.");
+DEFINE_string(origin_constraint,
+              xtfc::OriginConstraintToString(kDefaults.model.origin_constraint),
               "value (V(0) = 0, the paper) or value_and_gradient (also grad V(0) = 0).");
 DEFINE_uint64(seed, 1, "Seed of every random draw: weights, biases, collocation and "
                        "validation points.");
 // Collocation.
-DEFINE_int32(num_points, 400, "Collocation points M.");
-DEFINE_string(sampling, "halton", "Collocation points: uniform, sobol, halton or grid.");
+DEFINE_int32(num_points, kDefaults.num_points, "Collocation points M.");
+DEFINE_string(sampling, xtfc::SamplingToString(kDefaults.sampling), "Collocation points: uniform, sobol, halton or grid.");
 // Step 1.
-DEFINE_string(warm_start, "lqr", "ELM warm start target: none, quadratic (x^T Q x) or lqr "
+DEFINE_string(warm_start, xtfc::WarmStartToString(kDefaults.warm_start), "ELM warm start target: none, quadratic (x^T Q x) or lqr "
                                  "(x^T P x of the linearisation).");
-DEFINE_double(warm_start_regularization, 1e-12, "Tikhonov weight of the warm-start fit.");
-DEFINE_int32(policy_iterations, 0, "Policy-iteration steps (linear solves) before Ceres.");
+DEFINE_double(warm_start_regularization, kDefaults.warm_start_regularization, "Tikhonov weight of the warm-start fit.");
+DEFINE_int32(policy_iterations, kDefaults.policy_iterations, "Policy-iteration steps (linear solves) before Ceres.");
 // Step 2.
-DEFINE_double(regularization, 0.0, "lambda of the paper's loss: lambda ||beta||^2.");
-DEFINE_string(jacobian, "structured", "Residual Jacobian: structured (envelope theorem) or "
+DEFINE_double(regularization, kDefaults.regularization, "lambda of the paper's loss: lambda ||beta||^2.");
+DEFINE_string(jacobian, xtfc::JacobianTypeToString(kDefaults.jacobian), "Residual Jacobian: structured (envelope theorem) or "
                                       "autodiff (DynamicAutoDiffCostFunction).");
 DEFINE_string(minimizer, "trust_region", "Ceres minimizer: trust_region or line_search.");
 DEFINE_string(trust_region_strategy, "levenberg_marquardt",
@@ -53,13 +59,13 @@ DEFINE_string(line_search_direction, "lbfgs",
               "Ceres line search direction: lbfgs, bfgs, nonlinear_conjugate_gradient or "
               "steepest_descent.");
 DEFINE_string(line_search, "wolfe", "Ceres line search type: wolfe or armijo.");
-DEFINE_int32(max_lbfgs_rank, 20, "Ceres L-BFGS memory.");
-DEFINE_int32(max_num_iterations, 50, "Ceres iteration limit (0: warm start only).");
-DEFINE_double(function_tolerance, 1e-15, "Ceres relative cost-change tolerance.");
-DEFINE_double(gradient_tolerance, 1e-20, "Ceres gradient tolerance.");
-DEFINE_double(parameter_tolerance, 1e-14, "Ceres relative step tolerance.");
-DEFINE_double(initial_trust_region_radius, 1e4, "Ceres initial trust region radius.");
-DEFINE_int32(num_threads, 1, "Ceres threads for residual and Jacobian evaluation.");
+DEFINE_int32(max_lbfgs_rank, kDefaults.ceres.max_lbfgs_rank, "Ceres L-BFGS memory.");
+DEFINE_int32(max_num_iterations, kDefaults.ceres.max_num_iterations, "Ceres iteration limit (0: warm start only).");
+DEFINE_double(function_tolerance, kDefaults.ceres.function_tolerance, "Ceres relative cost-change tolerance.");
+DEFINE_double(gradient_tolerance, kDefaults.ceres.gradient_tolerance, "Ceres gradient tolerance.");
+DEFINE_double(parameter_tolerance, kDefaults.ceres.parameter_tolerance, "Ceres relative step tolerance.");
+DEFINE_double(initial_trust_region_radius, kDefaults.ceres.initial_trust_region_radius, "Ceres initial trust region radius.");
+DEFINE_int32(num_threads, kDefaults.ceres.num_threads, "Ceres threads for residual and Jacobian evaluation.");
 DEFINE_bool(progress, false, "Print Ceres' per-iteration progress (also with --v=1).");
 // The problem.
 DEFINE_string(domain_lower, "", "Training box lower corner, n comma-separated values "

@@ -16,14 +16,16 @@ SolverOptions::SolverOptions() {
   ceres.minimizer_type = ceres::TRUST_REGION;
   ceres.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
   ceres.linear_solver_type = ceres::DENSE_QR;
-  ceres.max_num_iterations = 50;
+  // The cost keeps falling slowly for ever on these ill-conditioned problems; past ~30
+  // iterations the validation error no longer moves.
+  ceres.max_num_iterations = 30;
   // Ceres' defaults (1e-6, 1e-10, 1e-8) stop at the accuracy of a photo-reconstruction; an HJB
   // residual near double precision needs all three tight. function_tolerance is relative.
   ceres.function_tolerance = 1e-15;
   ceres.gradient_tolerance = 1e-20;
   ceres.parameter_tolerance = 1e-14;
-  // From a good warm start the Gauss-Newton step is nearly exact; Ceres' 1e4 radius was found
-  // to waste rejected steps, while this one is accepted from the first iteration and grows.
+  // Ceres' own 1e4. From the LQR warm start the Gauss-Newton step is nearly exact; a small
+  // radius (1e-2) damps the first steps so much that 30 iterations end 100x less accurate.
   ceres.initial_trust_region_radius = 1e4;
   ceres.logging_type = ceres::SILENT;
   ceres.num_threads = 1;

@@ -43,14 +43,17 @@ const char* OriginConstraintToString(OriginConstraint constraint);
 
 struct ValueModelOptions {
   // Hidden neurons N. More neurons lower the attainable residual until the feature matrix
-  // becomes numerically rank deficient; the LM cost grows as N^2 per point.
-  int num_hidden = 100;
+  // becomes numerically rank deficient; the LM cost grows as N^2 per point. 200 reaches
+  // max |V - V*| ~ 1e-8 (Problem 1) and ~ 1e-9 (Problem 2) in ~0.15 s.
+  int num_hidden = 200;
   Activation activation = Activation::kSwish;
   // The s in sigma(z) = z * sigmoid(s z) (or tanh(s z)).
   double slope = 1.0;
   // w_ji ~ U(-weight_scale, weight_scale) / half_width_i; b_j ~ U(-bias_scale, bias_scale).
-  double weight_scale = 1.0;
-  double bias_scale = 1.0;
+  // Smooth value functions (near-quadratic ones above all) want small weights: 0.5 beat 0.25
+  // and 1 on the paper's problems; biases spread over [-2, 2] make the features less alike.
+  double weight_scale = 0.5;
+  double bias_scale = 2.0;
   OriginConstraint origin_constraint = OriginConstraint::kValueAndGradient;
   // Seed of the draw of w and b.
   uint64_t seed = 1;
