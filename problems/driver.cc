@@ -65,6 +65,10 @@ DEFINE_double(function_tolerance, kDefaults.ceres.function_tolerance, "Ceres rel
 DEFINE_double(gradient_tolerance, kDefaults.ceres.gradient_tolerance, "Ceres gradient tolerance.");
 DEFINE_double(parameter_tolerance, kDefaults.ceres.parameter_tolerance, "Ceres relative step tolerance.");
 DEFINE_double(initial_trust_region_radius, kDefaults.ceres.initial_trust_region_radius, "Ceres initial trust region radius.");
+DEFINE_double(min_lm_diagonal, kDefaults.ceres.min_lm_diagonal,
+              "Ceres lower clamp of the LM/dogleg diagonal regulariser.");
+DEFINE_double(max_lm_diagonal, kDefaults.ceres.max_lm_diagonal,
+              "Ceres upper clamp of the LM/dogleg diagonal regulariser.");
 DEFINE_int32(num_threads, kDefaults.ceres.num_threads, "Ceres threads for residual and Jacobian evaluation.");
 DEFINE_bool(progress, false, "Print Ceres' per-iteration progress (also with --v=1).");
 // The problem.
@@ -423,6 +427,8 @@ bool OptionsFromFlags(SolverOptions* options, std::string* error) {
   c.parameter_tolerance = FLAGS_parameter_tolerance;
   c.initial_trust_region_radius = FLAGS_initial_trust_region_radius;
   c.num_threads = FLAGS_num_threads;
+  c.min_lm_diagonal = FLAGS_min_lm_diagonal;
+  c.max_lm_diagonal = FLAGS_max_lm_diagonal;
   c.minimizer_progress_to_stdout = FLAGS_progress || VLOG_IS_ON(1);
   if (c.minimizer_progress_to_stdout) c.logging_type = ceres::PER_MINIMIZER_ITERATION;
   std::string reason;

@@ -83,7 +83,9 @@ LqrResult SolveLqr(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, const Eig
   const Eigen::MatrixXd u21 = vectors.bottomLeftCorner(n, n);
   Eigen::FullPivLU<Eigen::MatrixXd> lu(u11.transpose());
   if (!lu.isInvertible()) {
-    result.message = "the stable invariant subspace is not a graph (U11 singular)";
+    result.message =
+        "no stabilising Riccati solution: (A, B) is not stabilisable or (Q, A) not detectable at "
+        "the origin (U11 singular)";
     return result;
   }
   // P = U21 U11^-1, i.e. U11^T P^T = U21^T.

@@ -27,6 +27,14 @@ SolverOptions::SolverOptions() {
   // Ceres' own 1e4. From the LQR warm start the Gauss-Newton step is nearly exact; a small
   // radius (1e-2) damps the first steps so much that 30 iterations end 100x less accurate.
   ceres.initial_trust_region_radius = 1e4;
+  // The random-feature Jacobian is numerically rank deficient (condition ~1e12 after Jacobi
+  // scaling) and V* sits in its small singular directions: any damping above ~1e-20 of the
+  // unit diagonal caps max |V - V*| near 1e-8 (Ceres' 1e-6 floor, and dogleg's fixed mu = 1e-8
+  // times it, were measured doing so). Clamping the diagonal to 1e-32 makes LM and dogleg take
+  // Gauss-Newton steps, safeguarded still by the trust region's accept/reject test: repeated
+  // rejections shrink the radius fast enough to restore damping within ~15 tries.
+  ceres.min_lm_diagonal = 1e-32;
+  ceres.max_lm_diagonal = 1e-32;
   ceres.logging_type = ceres::SILENT;
   ceres.num_threads = 1;
 }
@@ -101,24 +109,32 @@ std::string SolverSummary::BriefReport() const {
 namespace internal {
 
 bool RegularizedLeastSquares(Eigen::MatrixXd a, const Eigen::VectorXd& b, double mu,
-                             Eigen::VectorXd* x, std::string* error) {
+                             double floor, Eigen::VectorXd* x, std::string* error) {
   const int rows = static_cast<int>(a.rows());
   const int cols = static_cast<int>(a.cols());
   CHECK_EQ(b.size(), rows);
-  // Stack sqrt(mu) I under a so that one QR solves the Tikhonov problem without forming the
+  // Solve for y = S x with unit-norm columns, so that floor means the same for every problem.
+  Eigen::VectorXd scale = a.colwise().norm().transpose();
+  for (int j = 0; j < cols; ++j) {
+    if (!(scale[j] > 0)) scale[j] = 1.0;
+  }
+  // Stack the damping under a so that one QR solves the Tikhonov problem without forming the
   // normal equations, whose condition number is the square of a's.
-  const int stacked_rows = mu > 0 ? rows + cols : rows;
+  const bool damped = mu > 0 || floor > 0;
+  const int stacked_rows = damped ? rows + cols : rows;
   if (stacked_rows < cols) {
     *error = "least squares with fewer equations (" + std::to_string(rows) +
              ") than unknowns (" + std::to_string(cols) + ") needs a positive regularization";
     return false;
   }
-  Eigen::MatrixXd stacked(stacked_rows, cols);
-  stacked.topRows(rows) = a;
+  Eigen::MatrixXd stacked = Eigen::MatrixXd::Zero(stacked_rows, cols);
+  stacked.topRows(rows) = a * scale.cwiseInverse().asDiagonal();
   Eigen::VectorXd rhs = Eigen::VectorXd::Zero(stacked_rows);
   rhs.head(rows) = b;
-  if (mu > 0) {
-    stacked.bottomRows(cols) = std::sqrt(mu) * Eigen::MatrixXd::Identity(cols, cols);
+  if (damped) {
+    for (int j = 0; j < cols; ++j) {
+      stacked(rows + j, j) = std::sqrt(mu / (scale[j] * scale[j]) + floor);
+    }
   }
   a.resize(0, 0);
   const int one = 1;
@@ -136,7 +152,7 @@ bool RegularizedLeastSquares(Eigen::MatrixXd a, const Eigen::VectorXd& b, double
                       : "LAPACK dgels failed (info " + std::to_string(info) + ")";
     return false;
   }
-  *x = rhs.head(cols);
+  *x = rhs.head(cols).cwiseQuotient(scale);
   if (!x->allFinite()) {
     *error = "least squares solution is not finite; raise the regularization";
     return false;

@@ -11,7 +11,7 @@ bool ValueModelOptions::IsValid(std::string* error) const {
   if (num_hidden <= 0) {
     out << "num_hidden must be positive, got " << num_hidden;
   } else if (!(std::isfinite(slope) && slope > 0)) {
-    out << "activation slope must be positive and finite, got " << slope;
+    out << "slope must be positive and finite, got " << slope;
   } else if (!(std::isfinite(weight_scale) && weight_scale > 0)) {
     out << "weight_scale must be positive and finite, got " << weight_scale;
   } else if (!(std::isfinite(bias_scale) && bias_scale >= 0)) {

@@ -1,1 +1,41 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
 
+# Each unit's tests link the library exactly as a user would; the driver tests run the built
+# executables.
+function(xtfc_test name)
+  add_executable(${name} ${name}.cc ${ARGN})
+  target_link_libraries(${name} PRIVATE xtfc::xtfc GTest::gtest GTest::gtest_main)
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endfunction()
+
+xtfc_test(activation_test)
+xtfc_test(control_test)
+xtfc_test(lqr_test)
+xtfc_test(sampling_test)
+xtfc_test(value_model_test)
+xtfc_test(hjb_residual_test)
+xtfc_test(problems_test)
+xtfc_test(solver_test)
+
+if(XTFC_BUILD_DRIVERS)
+  add_executable(driver_test driver_test.cc)
+  target_link_libraries(driver_test PRIVATE xtfc::xtfc GTest::gtest GTest::gtest_main
+    nlohmann_json::nlohmann_json)
+  target_compile_definitions(driver_test PRIVATE
+    XTFC_DOUBLE_INTEGRATOR="$<TARGET_FILE:xtfc_double_integrator>"
+    XTFC_NONLINEAR="$<TARGET_FILE:xtfc_nonlinear>")
+  add_dependencies(driver_test xtfc_double_integrator xtfc_nonlinear)
+  gtest_discover_tests(driver_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endif()
+
+# Install to a temporary prefix, then configure, build and run an outside project against it.
+add_test(NAME install_test
+  COMMAND ${CMAKE_COMMAND}
+    -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+    -DBINARY_DIR=${PROJECT_BINARY_DIR}
+    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_test
+    -DBUILD_TYPE=${CMAKE_BUILD_TYPE}
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/install_test/run.cmake)
+set_tests_properties(install_test PROPERTIES TIMEOUT 900)

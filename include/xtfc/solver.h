@@ -64,8 +64,9 @@ struct SolverOptions {
   Sampling sampling = Sampling::kHalton;
   uint64_t sampling_seed = 2;
 
-  // Step 1. warm_start_regularization is mu: it keeps the nearly collinear random features'
-  // least-squares problem well posed; raise it if the fit's beta grows large.
+  // Step 1. warm_start_regularization is the Tikhonov weight of the fit relative to the
+  // features' column norms: it keeps the nearly collinear random features' least-squares
+  // problem well posed; raise it if the fit's beta grows large.
   WarmStart warm_start = WarmStart::kLqr;
   double warm_start_regularization = 1e-12;
 
@@ -124,10 +125,12 @@ class Stopwatch {
   std::chrono::steady_clock::time_point start_;
 };
 
-// min ||a x - b||^2 + mu ||x||^2 by Householder QR of [a; sqrt(mu) I] (LAPACK dgels).
-// a is taken by value because LAPACK overwrites it. Returns false if LAPACK fails.
+// min ||a x - b||^2 + mu ||x||^2 + floor ||S x||^2 by Householder QR of the stacked system
+// (LAPACK dgels), where S scales a's columns to unit norm: floor is a damping relative to the
+// columns' size, as Ceres' Jacobi scaling makes its LM diagonal. a is taken by value because
+// LAPACK overwrites it. Returns false with a reason if LAPACK fails.
 bool RegularizedLeastSquares(Eigen::MatrixXd a, const Eigen::VectorXd& b, double mu,
-                             Eigen::VectorXd* x, std::string* error);
+                             double floor, Eigen::VectorXd* x, std::string* error);
 
 // Half widths of the domain: the inputs' scale for the weight draw.
 Eigen::VectorXd InputScale(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper);
@@ -195,7 +198,9 @@ bool WarmStartFit(const Problem& problem, WarmStart warm_start, double regulariz
     target[i] = x.dot(target_matrix * x);
   }
   Eigen::VectorXd beta;
-  if (!internal::RegularizedLeastSquares(h, target, regularization, &beta, error)) return false;
+  if (!internal::RegularizedLeastSquares(h, target, 0.0, regularization, &beta, error)) {
+    return false;
+  }
   *model->mutable_beta() = beta;
   Eigen::VectorXd fit(num_points);
   for (int i = 0; i < num_points; ++i) {
@@ -207,10 +212,12 @@ bool WarmStartFit(const Problem& problem, WarmStart warm_start, double regulariz
 }
 
 // Step 1b: one policy-iteration step on the collocation set: with u_k = u*(Vx(beta_k)) fixed,
-// minimise (1/M) sum (Vx . (A + B u_k) + r + g(u_k))^2 + mu ||beta||^2 over beta.
+// minimise (1/M) sum (Vx . (A + B u_k) + r + g(u_k))^2 + lambda ||beta||^2 over beta, damped by
+// floor relative to the columns (see RegularizedLeastSquares). By the envelope theorem this is
+// the Gauss-Newton step of the refinement's own least-squares problem.
 template <int n, int m>
-bool PolicyIterationStep(const CollocationSet<n, m>& set, const ControlLaw<m>& law, double mu,
-                         ValueModel* model, std::string* error) {
+bool PolicyIterationStep(const CollocationSet<n, m>& set, const ControlLaw<m>& law, double lambda,
+                         double floor, ValueModel* model, std::string* error) {
   const int num_points = set.num_points();
   const int num_hidden = model->num_hidden();
   Eigen::MatrixXd jacobian(num_points, num_hidden);
@@ -230,7 +237,9 @@ bool PolicyIterationStep(const CollocationSet<n, m>& set, const ControlLaw<m>& l
     rhs[i] = -(res - row.dot(model->beta()));
   }
   Eigen::VectorXd beta;
-  if (!internal::RegularizedLeastSquares(jacobian, rhs, mu, &beta, error)) return false;
+  if (!internal::RegularizedLeastSquares(jacobian, rhs, lambda, floor, &beta, error)) {
+    return false;
+  }
   *model->mutable_beta() = beta;
   return true;
 }
@@ -297,9 +306,13 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
   summary->warm_start_cost = internal::HjbCost(set, *model, law, options.regularization);
 
   const internal::Stopwatch policy_iteration;
-  const double mu = std::max(options.regularization, options.warm_start_regularization);
+  // The same relative damping floor as the LM diagonal: policy-iteration steps are undamped
+  // Gauss-Newton steps for a fixed policy.
   for (int k = 0; k < options.policy_iterations; ++k) {
-    if (!PolicyIterationStep(set, law, mu, model, &summary->message)) return false;
+    if (!PolicyIterationStep(set, law, options.regularization, options.ceres.min_lm_diagonal,
+                             model, &summary->message)) {
+      return false;
+    }
   }
   summary->policy_iteration_seconds = policy_iteration.Seconds();
   summary->initial_cost = internal::HjbCost(set, *model, law, options.regularization);

@@ -43,9 +43,9 @@ const char* OriginConstraintToString(OriginConstraint constraint);
 
 struct ValueModelOptions {
   // Hidden neurons N. More neurons lower the attainable residual until the feature matrix
-  // becomes numerically rank deficient; the LM cost grows as N^2 per point. 200 reaches
-  // max |V - V*| ~ 1e-8 (Problem 1) and ~ 1e-9 (Problem 2) in ~0.15 s.
-  int num_hidden = 200;
+  // becomes numerically rank deficient; the LM cost grows as N^2 per point. 100 reaches
+  // max |V - V*| ~ 5e-12 (Problem 1) and ~ 1e-12 (Problem 2) in ~0.03 s.
+  int num_hidden = 100;
   Activation activation = Activation::kSwish;
   // The s in sigma(z) = z * sigmoid(s z) (or tanh(s z)).
   double slope = 1.0;

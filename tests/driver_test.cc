@@ -1,0 +1,197 @@
+// End-to-end tests of the drivers: the executables as a user runs them.
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include "gtest/gtest.h"
+#include "nlohmann/json.hpp"
+#include "xtfc/solver.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Result {
+  int code = -1;
+  std::string out;
+  std::string err;
+};
+
+std::string Slurp(const fs::path& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+class DriverTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("xtfc_driver_test_" + std::to_string(getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  Result Run(const std::string& binary, const std::string& args) {
+    const fs::path out = dir_ / "stdout", err = dir_ / "stderr";
+    const std::string command = binary + " " + args + " >" + out.string() + " 2>" + err.string();
+    const int status = std::system(command.c_str());
+    Result r;
+    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    r.out = Slurp(out);
+    r.err = Slurp(err);
+    return r;
+  }
+
+  fs::path dir_;
+};
+
+TEST_F(DriverTest, DoubleIntegratorDefaultsWriteEveryOutput) {
+  const fs::path out = dir_ / "run";
+  const Result r = Run(XTFC_DOUBLE_INTEGRATOR, "--output_dir=" + out.string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("stabilising"), std::string::npos);
+  const nlohmann::json j = nlohmann::json::parse(Slurp(out / "summary.json"));
+  EXPECT_EQ(j["problem"], "double_integrator");
+  // The targets (measured: 4e-12 and 2e-11).
+  EXPECT_LE(j["validation"]["max_abs_value_error"].get<double>(), 1e-6);
+  EXPECT_LE(j["validation"]["max_abs_control_error"].get<double>(), 1e-5);
+  EXPECT_EQ(j["validation"]["points"], 101 * 101);
+  for (const char* key : {"warm_start", "refine", "total"}) EXPECT_TRUE(j["timing_s"].contains(key));
+  for (const char* key : {"initial_cost", "final_cost", "iterations", "termination", "minimizer",
+                          "linear_solver", "jacobian"}) {
+    EXPECT_TRUE(j["solver"].contains(key)) << key;
+  }
+  EXPECT_EQ(j["solver"]["minimizer"], "trust_region");
+  EXPECT_EQ(j["solver"]["linear_solver"], "dense_qr");
+  EXPECT_EQ(j["solver"]["jacobian"], "structured");
+  EXPECT_TRUE(j["stability"]["stabilising"].get<bool>());
+  // Every flag is recorded, and the drivers' defaults are the library's.
+  const xtfc::SolverOptions defaults;
+  const auto& s = j["settings"];
+  EXPECT_EQ(s["num_hidden"], defaults.model.num_hidden);
+  EXPECT_EQ(s["num_points"], defaults.num_points);
+  EXPECT_EQ(s["weight_scale"], defaults.model.weight_scale);
+  EXPECT_EQ(s["bias_scale"], defaults.model.bias_scale);
+  EXPECT_EQ(s["max_num_iterations"], defaults.ceres.max_num_iterations);
+  EXPECT_EQ(s["warm_start"], xtfc::WarmStartToString(defaults.warm_start));
+  for (const char* flag : {"seed", "minimizer", "linear_solver", "trust_region_strategy",
+                           "line_search_direction", "num_threads", "state_weight", "output_dir"}) {
+    EXPECT_TRUE(s.contains(flag)) << flag;
+  }
+
+  const std::string history = Slurp(out / "loss_history.csv");
+  EXPECT_EQ(history.rfind("iteration,cost,gradient_norm,seconds\n", 0), 0u);
+  const std::string grid = Slurp(out / "value_grid.csv");
+  EXPECT_EQ(grid.rfind("x1,x2,V,V_exact,abs_error,residual\n", 0), 0u);
+  EXPECT_EQ(std::count(grid.begin(), grid.end(), '\n'), 101 * 101 + 1);
+  // Nothing but the three files: no temporaries left behind.
+  EXPECT_EQ(std::distance(fs::directory_iterator(out), fs::directory_iterator()), 3);
+}
+
+TEST_F(DriverTest, NonlinearDefaultsReachTheTargets) {
+  const Result r = Run(XTFC_NONLINEAR, "--output_dir=" + (dir_ / "run").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(Slurp(dir_ / "run" / "summary.json"));
+  // The targets (measured: 1e-12 and 5e-12).
+  EXPECT_LE(j["validation"]["max_abs_value_error"].get<double>(), 1e-8);
+  EXPECT_LE(j["validation"]["max_abs_control_error"].get<double>(), 1e-7);
+}
+
+TEST_F(DriverTest, NoExactSolutionGivesNulls) {
+  // R = 2 breaks Problem 2's closed form: the errors against V* are unknown, not zero.
+  const Result r = Run(XTFC_NONLINEAR, "--control_weight=2 --max_num_iterations=3 --output_dir=" +
+                                           (dir_ / "run").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(Slurp(dir_ / "run" / "summary.json"));
+  EXPECT_TRUE(j["validation"]["max_abs_value_error"].is_null());
+  EXPECT_TRUE(j["validation"]["max_abs_control_error"].is_null());
+  EXPECT_GT(j["validation"]["max_abs_residual"].get<double>(), 0);
+}
+
+TEST_F(DriverTest, NonStabilisingResultIsReported) {
+  const Result r = Run(XTFC_DOUBLE_INTEGRATOR, "--warm_start=none");
+  EXPECT_EQ(r.code, 3);
+  EXPECT_NE(r.err.find("not the stabilising solution"), std::string::npos) << r.err;
+}
+
+// Each bad input: exit 1, one line on stderr naming the flag, no output files.
+TEST_F(DriverTest, BadInputFailsCleanly) {
+  const struct {
+    const char* args;
+    const char* expect;
+  } cases[] = {
+      {"--activation=relu", "--activation"},
+      {"--origin_constraint=none", "--origin_constraint"},
+      {"--sampling=latin", "--sampling"},
+      {"--warm_start=random", "--warm_start"},
+      {"--jacobian=numeric", "--jacobian"},
+      {"--minimizer=newton", "--minimizer"},
+      {"--trust_region_strategy=cauchy", "--trust_region_strategy"},
+      {"--linear_solver=magic", "--linear_solver"},
+      {"--dense_linear_algebra_library=mkl", "--dense_linear_algebra_library"},
+      {"--line_search_direction=adam", "--line_search_direction"},
+      {"--num_hidden=0", "--num_hidden"},
+      {"--num_hidden=-3", "--num_hidden"},
+      {"--num_points=0", "--num_points"},
+      {"--slope=0", "--slope"},
+      {"--domain_lower=1,-1", "--domain_lower"},
+      {"--domain_upper=1,x", "--domain_upper"},
+      {"--domain_lower=-1", "--domain_lower"},
+      {"--control_weight=-1", "--control_weight"},
+      {"--control_weight=0", "--control_weight"},
+      {"--control_weight=1,2", "--control_weight"},
+      {"--function_tolerance=nan", "--function_tolerance"},
+      {"--gradient_tolerance=-1", "--gradient_tolerance"},
+      {"--parameter_tolerance=-1e-3", "--parameter_tolerance"},
+      {"--regularization=-1", "--regularization"},
+      {"--regularization=nan", "--regularization"},
+      {"--warm_start_regularization=-1", "--warm_start_regularization"},
+      {"--max_num_iterations=-1", "--max_num_iterations"},
+      {"--num_threads=0", "--num_threads"},
+      {"--state_weight=-2", "--state_weight"},
+      {"--u_max=-1", "--u_min/--u_max"},
+      {"--control_limit=box", "--control_limit"},
+  };
+  const fs::path out = dir_ / "never";
+  for (const auto& c : cases) {
+    const Result r = Run(XTFC_DOUBLE_INTEGRATOR,
+                         std::string(c.args) + " --output_dir=" + out.string());
+    EXPECT_EQ(r.code, 1) << c.args << ": " << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << c.args << ": " << r.err;
+    EXPECT_EQ(r.err.rfind("error: " + std::string(c.expect), 0), 0u) << c.args << ": " << r.err;
+    EXPECT_FALSE(fs::exists(out)) << c.args;
+  }
+}
+
+TEST_F(DriverTest, UnwritableOutputDirectory) {
+  std::ofstream(dir_ / "file") << "x";
+  Result r = Run(XTFC_NONLINEAR, "--output_dir=" + (dir_ / "file").string());
+  EXPECT_EQ(r.code, 1);
+  EXPECT_EQ(r.err.rfind("error: --output_dir", 0), 0u) << r.err;
+  r = Run(XTFC_NONLINEAR, "--output_dir=" + (dir_ / "missing" / "deeper").string());
+  EXPECT_EQ(r.code, 1);
+  EXPECT_EQ(r.err.rfind("error: --output_dir", 0), 0u) << r.err;
+  if (geteuid() != 0) {  // root writes anywhere
+    fs::create_directories(dir_ / "locked");
+    fs::permissions(dir_ / "locked", fs::perms::owner_read | fs::perms::owner_exec);
+    r = Run(XTFC_NONLINEAR, "--output_dir=" + (dir_ / "locked").string());
+    EXPECT_EQ(r.code, 1);
+  }
+}
+
+TEST_F(DriverTest, UnknownFlagIsAnError) {
+  const Result r = Run(XTFC_NONLINEAR, "--no_such_flag=1");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.err.find("no_such_flag"), std::string::npos);
+}
+
+}  // namespace

@@ -1,0 +1,89 @@
+#include "xtfc/hjb_residual.h"
+
+#include <cmath>
+#include <memory>
+#include <vector>
+
+#include "tests/test_problems.h"
+
+namespace xtfc {
+namespace {
+
+// res = Vx . A + r + p . u + g(u) worked by hand for the double integrator at x = (1, 2) with
+// Vx = (3, 4): p = 4, u = -1/2 * 4 / 0.5 = -4, res = 3 * 2 + 0.5 * 5 + 4 * (-4) + 0.5 * 16 = 0.5.
+TEST(HjbResidual, ByHand) {
+  const DoubleIntegrator problem;
+  const ControlLaw<1> law = MakeControlLaw(problem);
+  const double x[2] = {1.0, 2.0};
+  double a[2], b[2];
+  problem.Drift(x, a);
+  problem.InputMatrix(x, b);
+  const double vx[2] = {3.0, 4.0};
+  double u;
+  const double res = HjbResidual<double, 2, 1>(law, a, b, problem.StateCost(x), vx, &u);
+  EXPECT_DOUBLE_EQ(res, 0.5);
+  EXPECT_DOUBLE_EQ(u, -4.0);
+}
+
+// With control limits the structured Jacobian still equals the autodiff one (the envelope
+// theorem holds for the clamp and the tanh saturation), on random points and beta.
+TEST(HjbResidual, StructuredMatchesAutoDiffWithLimits) {
+  for (ControlLimitType type : {ControlLimitType::kClip, ControlLimitType::kTanh}) {
+    Nonlinear problem;
+    problem.control_limits.type = type;
+    problem.control_limits.lower[0] = -0.5;
+    problem.control_limits.upper[0] = 0.5;
+    ValueModel model = testing::RandomModel(problem, 50, 4);
+    *model.mutable_beta() *= 30.0;  // large enough a gradient to saturate u at many points
+    const PointMatrix points = testing::RandomPoints(problem, 50, 9);
+    const CollocationSet<2, 1> set(problem, model, points);
+    const ControlLaw<1> law = MakeControlLaw(problem);
+    const double* parameters[] = {model.beta().data()};
+    int saturated = 0;
+    for (int i = 0; i < set.num_points(); ++i) {
+      std::unique_ptr<ceres::CostFunction> autodiff(MakeAutoDiffHjbCost(&set, &model, &law, i));
+      const HjbCostFunction<2, 1> structured(&set, &model, &law, i);
+      double ra, rs;
+      std::vector<double> ja(50), js(50);
+      double* pa[] = {ja.data()};
+      double* ps[] = {js.data()};
+      ASSERT_TRUE(autodiff->Evaluate(parameters, &ra, pa));
+      ASSERT_TRUE(structured.Evaluate(parameters, &rs, ps));
+      EXPECT_NEAR(ra, rs, 1e-10 * std::max(1.0, std::abs(ra)));
+      const Eigen::Map<Eigen::VectorXd> va(ja.data(), 50), vs(js.data(), 50);
+      EXPECT_LT((va - vs).norm(), 1e-10 * va.norm());
+      double vx[2], u;
+      model.Gradient(set.x(i), vx);
+      const double p = set.input(i)[1] * vx[1];
+      law.Minimize(&p, &u);
+      saturated += std::abs(u) > 0.45;
+    }
+    // The random beta must drive some points into the limit, or the test proves little.
+    EXPECT_GT(saturated, 5) << ControlLimitTypeToString(type);
+  }
+}
+
+TEST(HjbResidual, NonFiniteResidualIsRejected) {
+  const DoubleIntegrator problem;
+  ValueModel model = testing::RandomModel(problem, 10, 1);
+  const PointMatrix points = testing::RandomPoints(problem, 1, 1);
+  const CollocationSet<2, 1> set(problem, model, points);
+  const ControlLaw<1> law = MakeControlLaw(problem);
+  (*model.mutable_beta())[0] = std::nan("");
+  const double* parameters[] = {model.beta().data()};
+  double res;
+  const HjbCostFunction<2, 1> structured(&set, &model, &law, 0);
+  EXPECT_FALSE(structured.Evaluate(parameters, &res, nullptr));
+  std::unique_ptr<ceres::CostFunction> autodiff(MakeAutoDiffHjbCost(&set, &model, &law, 0));
+  EXPECT_FALSE(autodiff->Evaluate(parameters, &res, nullptr));
+}
+
+TEST(HjbResidual, Strings) {
+  JacobianType t;
+  EXPECT_TRUE(StringToJacobianType("AutoDiff", &t));
+  EXPECT_EQ(t, JacobianType::kAutoDiff);
+  EXPECT_FALSE(StringToJacobianType("numeric", &t));
+}
+
+}  // namespace
+}  // namespace xtfc

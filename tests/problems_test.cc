@@ -1,0 +1,153 @@
+// One generic suite over every problem in tests/test_problems.h.
+#include <cmath>
+#include <vector>
+
+#include "ceres/gradient_checker.h"
+#include "ceres/jet.h"
+#include "tests/test_problems.h"
+
+namespace xtfc {
+namespace {
+
+template <typename Problem>
+class ProblemTest : public ::testing::Test {};
+TYPED_TEST_SUITE(ProblemTest, testing::AllProblems);
+
+// The dynamics and cost instantiate for Jets (a non-generic problem fails to build here).
+TYPED_TEST(ProblemTest, InstantiatesForJets) {
+  using Problem = TypeParam;
+  constexpr int n = Problem::kNumStates;
+  constexpr int m = Problem::kNumControls;
+  using Jet = ceres::Jet<double, n>;
+  const Problem problem;
+  Jet x[n];
+  for (int i = 0; i < n; ++i) x[i] = Jet(0.1 * (i + 1), i);
+  Jet a[n];
+  Jet b[n * m];
+  problem.Drift(x, a);
+  problem.InputMatrix(x, b);
+  const Jet r = problem.StateCost(x);
+  EXPECT_TRUE(ceres::isfinite(r));
+  std::string error;
+  EXPECT_TRUE(ValidateProblem(problem, &error)) << error;
+}
+
+TYPED_TEST(ProblemTest, OriginIsAnEquilibriumWithZeroCost) {
+  using Problem = TypeParam;
+  const Problem problem;
+  double zero[Problem::kNumStates] = {};
+  double a[Problem::kNumStates];
+  problem.Drift(zero, a);
+  for (double ai : a) EXPECT_EQ(ai, 0.0);
+  EXPECT_EQ(problem.StateCost(zero), 0.0);
+}
+
+// The Jet linearisation at 0 against central differences (h = 1e-6: O(h^2) + rounding ~1e-10).
+TYPED_TEST(ProblemTest, LinearizationMatchesFiniteDifferences) {
+  using Problem = TypeParam;
+  constexpr int n = Problem::kNumStates;
+  const Problem problem;
+  const Linearization lin = Linearize(problem);
+  const double h = 1e-6;
+  for (int c = 0; c < n; ++c) {
+    double xp[n] = {}, xm[n] = {}, ap[n], am[n];
+    xp[c] = h;
+    xm[c] = -h;
+    problem.Drift(xp, ap);
+    problem.Drift(xm, am);
+    for (int i = 0; i < n; ++i) EXPECT_NEAR(lin.a(i, c), (ap[i] - am[i]) / (2 * h), 1e-8);
+  }
+  // r(x) = x^T Q x for these quadratic costs.
+  double x[n];
+  for (int i = 0; i < n; ++i) x[i] = 0.3 - 0.2 * i;
+  const Eigen::Map<const Eigen::VectorXd> xv(x, n);
+  EXPECT_NEAR(xv.dot(lin.q * xv), problem.StateCost(x), 1e-9);
+}
+
+// The exact solution, where known, solves the HJB: the functor's core gives residual ~0. Vx of
+// the exact quadratic V is taken by central differences, exact for a quadratic up to rounding.
+TYPED_TEST(ProblemTest, ExactValueHasZeroResidual) {
+  using Problem = TypeParam;
+  constexpr int n = Problem::kNumStates;
+  constexpr int m = Problem::kNumControls;
+  const Problem problem;
+  const ControlLaw<m> law = MakeControlLaw(problem);
+  const PointMatrix points = testing::RandomPoints(problem, 200, 3);
+  for (int p = 0; p < points.rows(); ++p) {
+    const double* x = points.row(p).data();
+    double v;
+    ASSERT_TRUE(ExactValue(problem, x, &v));
+    double vx[n];
+    for (int i = 0; i < n; ++i) {
+      double xp[n], xm[n], vp, vm;
+      for (int k = 0; k < n; ++k) xp[k] = xm[k] = x[k];
+      xp[i] += 0.5;
+      xm[i] -= 0.5;
+      ExactValue(problem, xp, &vp);
+      ExactValue(problem, xm, &vm);
+      vx[i] = vp - vm;
+    }
+    double a[n], b[n * m], u[m], u_exact[m];
+    problem.Drift(x, a);
+    problem.InputMatrix(x, b);
+    const double res = HjbResidual<double, n, m>(law, a, b, problem.StateCost(x), vx, u);
+    EXPECT_LT(std::abs(res), 1e-12) << p;
+    ASSERT_TRUE(ExactControl(problem, x, u_exact));
+    for (int k = 0; k < m; ++k) EXPECT_NEAR(u[k], u_exact[k], 1e-12);
+  }
+}
+
+// Both cost functions: the autodiff one against Ceres' numeric derivatives, and the structured
+// one against the autodiff one (1e-10 relative: both are exact up to rounding).
+TYPED_TEST(ProblemTest, ResidualJacobians) {
+  using Problem = TypeParam;
+  constexpr int n = Problem::kNumStates;
+  constexpr int m = Problem::kNumControls;
+  const Problem problem;
+  const ValueModel model = testing::RandomModel(problem, 70, 21);
+  const PointMatrix points = testing::RandomPoints(problem, 20, 8);
+  const CollocationSet<n, m> set(problem, model, points);
+  const ControlLaw<m> law = MakeControlLaw(problem);
+  const int num_hidden = model.num_hidden();
+  const double* parameters[] = {model.beta().data()};
+  ceres::NumericDiffOptions numeric;
+  for (int i = 0; i < set.num_points(); ++i) {
+    std::unique_ptr<ceres::CostFunction> autodiff(MakeAutoDiffHjbCost(&set, &model, &law, i));
+    HjbCostFunction<n, m> structured(&set, &model, &law, i);
+    const ceres::GradientChecker checker(
+        autodiff.get(), static_cast<const std::vector<const ceres::Manifold*>*>(nullptr), numeric);
+    ceres::GradientChecker::ProbeResults results;
+    EXPECT_TRUE(checker.Probe(parameters, 1e-7, &results)) << results.error_log;
+
+    double res_a, res_s;
+    std::vector<double> jac_a(num_hidden), jac_s(num_hidden);
+    double* ja[] = {jac_a.data()};
+    double* js[] = {jac_s.data()};
+    ASSERT_TRUE(autodiff->Evaluate(parameters, &res_a, ja));
+    ASSERT_TRUE(structured.Evaluate(parameters, &res_s, js));
+    EXPECT_NEAR(res_a, res_s, 1e-10 * std::max(1.0, std::abs(res_a)));
+    const Eigen::Map<Eigen::VectorXd> va(jac_a.data(), num_hidden), vs(jac_s.data(), num_hidden);
+    EXPECT_LT((va - vs).norm(), 1e-10 * va.norm());
+  }
+}
+
+// Same seed and settings, same beta, bit for bit.
+TYPED_TEST(ProblemTest, SameSeedSameBeta) {
+  using Problem = TypeParam;
+  const Problem problem;
+  SolverOptions options;
+  options.model.num_hidden = 40;
+  options.num_points = 100;
+  options.ceres.max_num_iterations = 5;
+  ValueModel a, b;
+  SolverSummary sa, sb;
+  ASSERT_TRUE(Solve(problem, options, &a, &sa)) << sa.message;
+  ASSERT_TRUE(Solve(problem, options, &b, &sb)) << sb.message;
+  EXPECT_EQ(a.beta(), b.beta());
+  options.model.seed += 1;
+  ASSERT_TRUE(Solve(problem, options, &b, &sb));
+  EXPECT_NE(a.beta(), b.beta());
+}
+
+}  // namespace
+}  // namespace xtfc

@@ -1,0 +1,208 @@
+// Accuracy of the whole method against the exact solutions of Problems 1 and 2, on the held-out
+// validation grid (101 x 101 over the domain, never used for training).
+#include "xtfc/solver.h"
+
+#include <cmath>
+
+#include "tests/test_problems.h"
+
+namespace xtfc {
+namespace {
+
+struct Outcome {
+  SolverSummary summary;
+  ValidationReport validation;
+  StabilityReport stability;
+};
+
+template <typename Problem>
+Outcome SolveAndValidate(const Problem& problem, const SolverOptions& options) {
+  Outcome out;
+  ValueModel model;
+  EXPECT_TRUE(Solve(problem, options, &model, &out.summary)) << out.summary.message;
+  const PointMatrix grid = ValidationPoints(problem.domain.lower, problem.domain.upper, 1);
+  out.validation = Validate(problem, model, grid);
+  out.stability = CheckStability(problem, model);
+  EXPECT_TRUE(out.validation.has_exact_value);
+  return out;
+}
+
+// The targets: Problem 1 max |V - V*| <= 1e-6, max |u - u*| <= 1e-5; Problem 2 1e-8 and
+// 1e-7. Measured with these defaults: 4e-12 / 2e-11 and 1e-12 / 5e-12, so the bounds leave
+// >1000x for other BLAS builds, compilers and seeds.
+constexpr double kP1Value = 1e-6, kP1Control = 1e-5, kP2Value = 1e-8, kP2Control = 1e-7;
+
+TEST(Solve, DoubleIntegratorDefaults) {
+  const Outcome out = SolveAndValidate(DoubleIntegrator(), SolverOptions());
+  EXPECT_LE(out.validation.max_abs_value_error, kP1Value);
+  EXPECT_LE(out.validation.max_abs_control_error, kP1Control);
+  EXPECT_TRUE(out.stability.stabilising) << out.stability.message;
+  EXPECT_LT(out.summary.final_cost, 1e-3 * out.summary.initial_cost);
+}
+
+TEST(Solve, NonlinearDefaults) {
+  const Outcome out = SolveAndValidate(Nonlinear(), SolverOptions());
+  EXPECT_LE(out.validation.max_abs_value_error, kP2Value);
+  EXPECT_LE(out.validation.max_abs_control_error, kP2Control);
+  EXPECT_TRUE(out.stability.stabilising) << out.stability.message;
+}
+
+// Every refinement method reaches the targets: LM with either Jacobian, and dogleg.
+TEST(Solve, AutoDiffJacobianAndDoglegReachTheTargets) {
+  for (int variant = 0; variant < 2; ++variant) {
+    SolverOptions options;
+    if (variant == 0) {
+      options.jacobian = JacobianType::kAutoDiff;
+    } else {
+      options.ceres.trust_region_strategy_type = ceres::DOGLEG;
+    }
+    const Outcome p1 = SolveAndValidate(DoubleIntegrator(), options);
+    EXPECT_LE(p1.validation.max_abs_value_error, kP1Value) << variant;
+    EXPECT_LE(p1.validation.max_abs_control_error, kP1Control) << variant;
+    const Outcome p2 = SolveAndValidate(Nonlinear(), options);
+    EXPECT_LE(p2.validation.max_abs_value_error, kP2Value) << variant;
+    EXPECT_LE(p2.validation.max_abs_control_error, kP2Control) << variant;
+  }
+}
+
+// L-BFGS on the same residual blocks reaches at least the paper's accuracy (< 1e-3 and < 1e-4).
+TEST(Solve, LbfgsReachesThePapersAccuracy) {
+  SolverOptions options;
+  options.ceres.minimizer_type = ceres::LINE_SEARCH;
+  options.ceres.line_search_direction_type = ceres::LBFGS;
+  options.ceres.max_num_iterations = 500;
+  const Outcome p1 = SolveAndValidate(DoubleIntegrator(), options);
+  EXPECT_LE(p1.validation.max_abs_value_error, 1e-3);
+  const Outcome p2 = SolveAndValidate(Nonlinear(), options);
+  EXPECT_LE(p2.validation.max_abs_value_error, 1e-4);
+}
+
+// Problem 2 reaches its targets from every warm start (its LQR value is V*, so the lqr start
+// alone would prove little).
+TEST(Solve, NonlinearFromEveryWarmStart) {
+  for (WarmStart w : {WarmStart::kQuadratic, WarmStart::kNone}) {
+    SolverOptions options;
+    options.warm_start = w;
+    const Outcome out = SolveAndValidate(Nonlinear(), options);
+    EXPECT_LE(out.validation.max_abs_value_error, kP2Value) << WarmStartToString(w);
+    EXPECT_LE(out.validation.max_abs_control_error, kP2Control) << WarmStartToString(w);
+    EXPECT_TRUE(out.stability.stabilising);
+  }
+}
+
+// From beta = 0 (u = 0: the open-loop double integrator is unstable) Gauss-Newton does not find
+// the value function; the stability check must say so, and not as a false alarm.
+TEST(Solve, FailureFromAZeroStartIsFlagged) {
+  SolverOptions options;
+  options.warm_start = WarmStart::kNone;
+  const Outcome out = SolveAndValidate(DoubleIntegrator(), options);
+  EXPECT_FALSE(out.stability.stabilising);
+  EXPECT_FALSE(out.stability.message.empty());
+  EXPECT_GT(out.validation.max_abs_value_error, 0.1);
+}
+
+// The trap itself: the stationary HJB of the double integrator is also solved by the
+// anti-stabilising Riccati solution, V = x^T P_a x with A - B K_a unstable. A model fitted to it
+// has a small HJB residual, and CheckStability must still reject it.
+TEST(CheckStability, RejectsTheAntiStabilisingSolution) {
+  const DoubleIntegrator problem;
+  const Linearization lin = Linearize(problem);
+  // P_a = -P(-A): substitute P = -P' in the Riccati equation of -A.
+  const LqrResult mirrored = SolveLqr(-lin.a, lin.b, lin.q, lin.r);
+  ASSERT_TRUE(mirrored.success);
+  const Eigen::Matrix2d anti = -mirrored.p;
+  ValueModelOptions model_options;
+  ValueModel model(model_options, Eigen::Vector2d(1, 1));
+  const PointMatrix points = SamplePoints(Sampling::kHalton, problem.domain.lower,
+                                          problem.domain.upper, 400, 3);
+  Eigen::MatrixXd h(points.rows(), model.num_hidden());
+  Eigen::VectorXd target(points.rows());
+  Eigen::VectorXd phi(model.num_hidden());
+  for (int i = 0; i < points.rows(); ++i) {
+    model.Features(points.row(i).data(), phi.data());
+    h.row(i) = phi.transpose();
+    const Eigen::Vector2d x = points.row(i).transpose();
+    target[i] = x.dot(anti * x);
+  }
+  Eigen::VectorXd beta;
+  std::string error;
+  ASSERT_TRUE(internal::RegularizedLeastSquares(h, target, 0.0, 1e-20, &beta, &error)) << error;
+  *model.mutable_beta() = beta;
+  const ValidationReport v = Validate(problem, model, ValidationPoints(problem.domain.lower,
+                                                                       problem.domain.upper, 1));
+  EXPECT_LT(v.max_abs_residual, 1e-4);  // an HJB solution, to the fit's accuracy
+  EXPECT_GT(v.max_abs_value_error, 1.0);
+  const StabilityReport st = CheckStability(problem, model);
+  EXPECT_FALSE(st.stabilising);
+  EXPECT_GT(st.max_real_part, 0);
+}
+
+// Policy iteration from the LQR start stays on the stabilising branch and lowers the cost; its
+// steps are Gauss-Newton steps, so three reach LM's accuracy (measured 5e-12).
+TEST(Solve, PolicyIterationStaysStabilising) {
+  SolverOptions options;
+  options.policy_iterations = 3;
+  options.ceres.max_num_iterations = 0;
+  const Outcome out = SolveAndValidate(DoubleIntegrator(), options);
+  EXPECT_TRUE(out.stability.stabilising);
+  EXPECT_LT(out.summary.initial_cost, out.summary.warm_start_cost);
+  EXPECT_LE(out.validation.max_abs_value_error, 1e-9);
+}
+
+// The warm start alone: the LQR fit of Problem 1 is already V* up to the fit's error.
+TEST(WarmStartFit, LqrTargetIsTheValueForALinearProblem) {
+  SolverOptions options;
+  options.ceres.max_num_iterations = 0;
+  const Outcome out = SolveAndValidate(DoubleIntegrator(), options);
+  EXPECT_LT(out.summary.warm_start_fit_rms, 1e-6);
+  EXPECT_LT(out.validation.max_abs_value_error, 1e-4);
+}
+
+// lambda > 0 adds lambda/2 ||beta||^2 to Ceres' cost (a NormalPrior block).
+TEST(Solve, RegularizationEntersTheCost) {
+  const DoubleIntegrator problem;
+  SolverOptions options;
+  options.model.num_hidden = 30;
+  options.num_points = 100;
+  options.regularization = 1e-6;
+  ValueModel model;
+  SolverSummary summary;
+  ASSERT_TRUE(Solve(problem, options, &model, &summary)) << summary.message;
+  const PointMatrix points = SamplePoints(options.sampling, problem.domain.lower,
+                                          problem.domain.upper, options.num_points,
+                                          options.sampling_seed);
+  const CollocationSet<2, 1> set(problem, model, points);
+  const double with = internal::HjbCost(set, model, MakeControlLaw(problem), 1e-6);
+  EXPECT_NEAR(summary.final_cost, with, 1e-12 * with);
+  EXPECT_GT(with - internal::HjbCost(set, model, MakeControlLaw(problem), 0.0),
+            0.4e-6 * model.beta().squaredNorm());
+}
+
+TEST(Solve, RejectsBadOptionsAndProblems) {
+  ValueModel model;
+  SolverSummary summary;
+  SolverOptions options;
+  options.num_points = 0;
+  EXPECT_FALSE(Solve(DoubleIntegrator(), options, &model, &summary));
+  EXPECT_NE(summary.message.find("num_points"), std::string::npos) << summary.message;
+  options = SolverOptions();
+  options.ceres.function_tolerance = std::nan("");
+  EXPECT_FALSE(Solve(DoubleIntegrator(), options, &model, &summary));
+  EXPECT_NE(summary.message.find("function_tolerance"), std::string::npos);
+  options = SolverOptions();
+  options.regularization = -1;
+  EXPECT_FALSE(Solve(DoubleIntegrator(), options, &model, &summary));
+  EXPECT_NE(summary.message.find("regularization"), std::string::npos);
+
+  DoubleIntegrator problem;
+  problem.control_weight(0, 0) = -1;
+  EXPECT_FALSE(Solve(problem, SolverOptions(), &model, &summary));
+  EXPECT_NE(summary.message.find("positive definite"), std::string::npos);
+  problem = DoubleIntegrator();
+  problem.domain.lower[1] = 2;
+  EXPECT_FALSE(Solve(problem, SolverOptions(), &model, &summary));
+  EXPECT_NE(summary.message.find("domain"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace xtfc
