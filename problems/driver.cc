@@ -175,7 +175,8 @@ std::string SummaryJson(const RunRecord& r) {
       {"warm_start_fit_rms", s.warm_start_fit_rms},
       {"initial_cost", s.initial_cost},
       {"final_cost", s.final_cost},
-      {"iterations", ran_ceres ? static_cast<int>(s.ceres.iterations.size()) - 1 : 0},
+      {"iterations", s.iterations},
+      {"policy_iterations", s.policy_iterations},
       {"termination", ran_ceres ? Lower(ceres::TerminationTypeToString(s.ceres.termination_type))
                                 : "no_refinement"},
       {"message", s.ceres.message},
@@ -484,7 +485,7 @@ int Report(const RunRecord& r) {
                   ", " + Lower(ceres::LinearSolverTypeToString(o.ceres.linear_solver_type))
             : Lower(ceres::LineSearchDirectionTypeToString(o.ceres.line_search_direction_type));
     out << "  refinement         " << s.refine_seconds << " s, "
-        << static_cast<int>(s.ceres.iterations.size()) - 1 << " iterations (" << method << ", "
+        << s.iterations << " iterations (" << method << ", "
         << JacobianTypeToString(o.jacobian) << " Jacobian)\n"
         << "  cost               " << s.initial_cost << " -> " << s.final_cost << " ("
         << Lower(ceres::TerminationTypeToString(s.ceres.termination_type)) << ")\n";

@@ -95,13 +95,14 @@ std::string SolverSummary::BriefReport() const {
   out << "xtfc: " << num_hidden << " neurons, " << num_points << " points\n"
       << "  warm start   " << warm_start_seconds << " s, fit rms " << warm_start_fit_rms
       << ", cost " << warm_start_cost << "\n";
-  if (policy_iteration_seconds > 0) {
-    out << "  policy iter  " << policy_iteration_seconds << " s, cost " << initial_cost << "\n";
+  if (policy_iterations > 0) {
+    out << "  policy iter  " << policy_iterations << " steps, " << policy_iteration_seconds
+        << " s, cost " << initial_cost << "\n";
   }
-  out << "  refinement   " << refine_seconds << " s, " << ceres.iterations.size()
-      << " iterations, cost " << initial_cost << " -> " << final_cost << "\n"
-      << "  ceres        " << ceres.message << "\n"
-      << "  total        " << total_seconds << " s";
+  out << "  refinement   " << refine_seconds << " s, " << iterations << " iterations, cost "
+      << initial_cost << " -> " << final_cost << "\n";
+  if (!ceres.message.empty()) out << "  ceres        " << ceres.message << "\n";
+  out << "  total        " << total_seconds << " s";
   if (!success) out << "\n  FAILED: " << message;
   return out.str();
 }

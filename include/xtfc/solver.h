@@ -95,6 +95,8 @@ struct SolverSummary {
 
   int num_points = 0;
   int num_hidden = 0;
+  int policy_iterations = 0;
+  int iterations = 0;  // Ceres iterations of Step 2 (0 when it was skipped)
   double warm_start_seconds = 0;
   double policy_iteration_seconds = 0;
   double refine_seconds = 0;
@@ -270,6 +272,7 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
     return false;
   }
   summary->final_cost = summary->ceres.final_cost;
+  summary->iterations = std::max(0, static_cast<int>(summary->ceres.iterations.size()) - 1);
   return true;
 }
 
@@ -308,6 +311,7 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
   const internal::Stopwatch policy_iteration;
   // The same relative damping floor as the LM diagonal: policy-iteration steps are undamped
   // Gauss-Newton steps for a fixed policy.
+  summary->policy_iterations = options.policy_iterations;
   for (int k = 0; k < options.policy_iterations; ++k) {
     if (!PolicyIterationStep(set, law, options.regularization, options.ceres.min_lm_diagonal,
                              model, &summary->message)) {
