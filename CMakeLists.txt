@@ -19,12 +19,15 @@ find_package(Ceres 2.1 REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(LAPACK REQUIRED)
 find_package(Boost 1.71 REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
 
 add_library(xtfc
   src/enum_strings.cc
   src/lqr.cc
+  src/model_io.cc
   src/problem.cc
   src/sampling.cc
+  src/simulation.cc
   src/solver.cc
   src/value_model.cc)
 add_library(xtfc::xtfc ALIAS xtfc)
@@ -35,8 +38,8 @@ target_include_directories(xtfc
   PRIVATE
     ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(xtfc
-  PUBLIC Ceres::ceres Eigen3::Eigen
-  PRIVATE Boost::headers LAPACK::LAPACK)
+  PUBLIC Ceres::ceres Eigen3::Eigen Boost::headers
+  PRIVATE LAPACK::LAPACK nlohmann_json::nlohmann_json)
 target_compile_options(xtfc PRIVATE -Wall -Wextra)
 set_target_properties(xtfc PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
@@ -57,15 +60,17 @@ install(FILES
 
 if(XTFC_BUILD_DRIVERS)
   find_package(gflags REQUIRED)
-  find_package(nlohmann_json 3 REQUIRED)
-  add_library(xtfc_driver STATIC problems/driver.cc)
+  add_library(xtfc_driver STATIC problems/driver.cc problems/problem_flags.cc)
   target_include_directories(xtfc_driver PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(xtfc_driver PUBLIC xtfc::xtfc gflags PRIVATE nlohmann_json::nlohmann_json)
-  foreach(driver double_integrator nonlinear)
+  foreach(driver double_integrator nonlinear pendulum detumbling)
     add_executable(xtfc_${driver} problems/${driver}_main.cc)
     target_link_libraries(xtfc_${driver} PRIVATE xtfc_driver)
     install(TARGETS xtfc_${driver} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
   endforeach()
+  add_executable(xtfc_eval problems/eval_main.cc)
+  target_link_libraries(xtfc_eval PRIVATE xtfc_driver)
+  install(TARGETS xtfc_eval RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 endif()
 
 if(XTFC_BUILD_TESTS)

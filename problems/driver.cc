@@ -10,6 +10,7 @@
 #include <fstream>
 #include <iomanip>
 #include <limits>
+#include <map>
 #include <sstream>
 
 #include "ceres/types.h"
@@ -81,8 +82,20 @@ DEFINE_string(control_limit, "", "Control limit: none, clip or tanh (default: cl
                                  "--u_max or --u_min is given, else none).");
 DEFINE_string(u_min, "", "Lower control limits, m values or one for all (default: -u_max).");
 DEFINE_string(u_max, "", "Upper control limits, m values or one for all.");
+// Closed loop.
+DEFINE_string(x0, "", "Closed-loop start, n comma-separated values (default: 0.9 times the "
+                      "domain's upper corner).");
+DEFINE_int32(mc_trajectories, 20, "Monte Carlo closed-loop starts, uniform in the domain.");
+DEFINE_double(horizon, 10.0, "Simulated time [s].");
+DEFINE_double(output_step, 0.0, "Sampling step of trajectories.csv [s] (0: horizon / 200).");
+DEFINE_double(ode_abs_tolerance, 1e-6, "Dormand-Prince absolute error tolerance.");
+DEFINE_double(ode_rel_tolerance, 1e-6, "Dormand-Prince relative error tolerance.");
+DEFINE_double(convergence_tolerance, 1e-3, "A trajectory has converged when |x(horizon)| is "
+                                           "at most this.");
 // Outputs.
-DEFINE_string(output_dir, "", "Directory for summary.json, loss_history.csv, value_grid.csv.");
+DEFINE_string(output_dir, "", "Directory for summary.json, loss_history.csv, value_grid.csv, "
+                              "trajectories.csv.");
+DEFINE_string(save_model, "", "Path of the trained model (JSON) for xtfc_eval.");
 
 namespace xtfc::driver {
 namespace {
@@ -137,13 +150,38 @@ nlohmann::json NumberOrNull(bool known, double value) {
   return value;
 }
 
-nlohmann::json Settings() {
-  nlohmann::json settings = nlohmann::json::object();
-  std::vector<gflags::CommandLineFlagInfo> flags;
+// This program's flags, not gflags' or glog's own.
+std::vector<gflags::CommandLineFlagInfo> OwnFlags() {
+  std::vector<gflags::CommandLineFlagInfo> flags, own;
   gflags::GetAllFlags(&flags);
   for (const auto& flag : flags) {
-    // Only this program's flags, not gflags' or glog's own.
-    if (flag.filename.find("problems/") == std::string::npos) continue;
+    if (flag.filename.find("problems/") != std::string::npos) own.push_back(flag);
+  }
+  return own;
+}
+
+// The flags that define the problem (rather than how it is solved): what a saved model needs to
+// rebuild it.
+bool IsProblemFlag(const gflags::CommandLineFlagInfo& flag) {
+  static const char* const kCommon[] = {"domain_lower", "domain_upper", "control_weight",
+                                        "control_limit", "u_min", "u_max"};
+  for (const char* name : kCommon) {
+    if (flag.name == name) return true;
+  }
+  return flag.filename.find("problem_flags.cc") != std::string::npos;
+}
+
+std::map<std::string, std::string> FlagValues(bool problem_flags) {
+  std::map<std::string, std::string> values;
+  for (const auto& flag : OwnFlags()) {
+    if (IsProblemFlag(flag) == problem_flags) values[flag.name] = flag.current_value;
+  }
+  return values;
+}
+
+nlohmann::json Settings() {
+  nlohmann::json settings = nlohmann::json::object();
+  for (const auto& flag : OwnFlags()) {
     if (flag.type == "bool") {
       settings[flag.name] = flag.current_value == "true";
     } else if (flag.type == "string") {
@@ -155,6 +193,19 @@ nlohmann::json Settings() {
     }
   }
   return settings;
+}
+
+nlohmann::json ClosedLoopJson(const RunRecord& r) {
+  const ClosedLoopReport& c = r.closed_loop.report;
+  return {{"trajectories", c.trajectories},
+          {"horizon", r.simulation.horizon},
+          {"convergence_tolerance", r.simulation.convergence_tolerance},
+          {"converged_fraction", c.converged_fraction},
+          {"max_final_state_norm", NumberOrNull(true, c.max_final_state_norm)},
+          {"max_control_violation", c.max_control_violation},
+          {"median_cost_gap", NumberOrNull(true, c.median_cost_gap)},
+          {"mean_cost_ratio_vs_lqr", NumberOrNull(true, c.mean_cost_ratio_vs_lqr)},
+          {"lqr_converged_fraction", NumberOrNull(true, c.lqr_converged_fraction)}};
 }
 
 std::string SummaryJson(const RunRecord& r) {
@@ -209,7 +260,31 @@ std::string SummaryJson(const RunRecord& r) {
                     {"hessian_mismatch_vs_lqr", NumberOrNull(st.lqr_available,
                                                              st.hessian_mismatch)},
                     {"message", st.message}};
+  j["closed_loop"] = ClosedLoopJson(r);
   return j.dump(2) + "\n";
+}
+
+std::string TrajectoriesCsv(const RunRecord& r) {
+  std::ostringstream out;
+  out << std::setprecision(12) << "id,t";
+  for (int i = 0; i < r.num_states; ++i) out << ",x" << i + 1;
+  for (int k = 0; k < r.num_controls; ++k) out << ",u" << k + 1;
+  out << ",cost,policy\n";
+  const std::pair<const char*, const std::vector<Trajectory>*> policies[] = {
+      {"xtfc", &r.closed_loop.learned}, {"lqr", &r.closed_loop.lqr},
+      {"exact", &r.closed_loop.exact}};
+  for (const auto& [name, trajectories] : policies) {
+    for (size_t id = 0; id < trajectories->size(); ++id) {
+      const Trajectory& t = (*trajectories)[id];
+      for (size_t s = 0; s < t.t.size(); ++s) {
+        out << id << "," << t.t[s];
+        for (int i = 0; i < r.num_states; ++i) out << "," << t.x[s * r.num_states + i];
+        for (int k = 0; k < r.num_controls; ++k) out << "," << t.u[s * r.num_controls + k];
+        out << "," << t.cost[s] << "," << name << "\n";
+      }
+    }
+  }
+  return out.str();
 }
 
 std::string LossHistoryCsv(const SolverSummary& s) {
@@ -441,7 +516,82 @@ bool OptionsFromFlags(SolverOptions* options, std::string* error) {
   return true;
 }
 
-bool PrepareOutputDirectory(std::string* error) {
+
+bool SimulationFromFlags(SimulationOptions* options, std::string* error) {
+  options->horizon = FLAGS_horizon;
+  options->output_step = FLAGS_output_step > 0 ? FLAGS_output_step : FLAGS_horizon / 200;
+  options->abs_tolerance = FLAGS_ode_abs_tolerance;
+  options->rel_tolerance = FLAGS_ode_rel_tolerance;
+  options->convergence_tolerance = FLAGS_convergence_tolerance;
+  if (FLAGS_output_step < 0 || std::isnan(FLAGS_output_step)) {
+    *error = "--output_step: must be non-negative";
+    return false;
+  }
+  std::string reason;
+  if (!options->IsValid(&reason)) {
+    *error = "--" + reason;
+    return false;
+  }
+  return true;
+}
+
+bool StartsFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
+                     PointMatrix* starts, std::string* error) {
+  const int n = static_cast<int>(lower.size());
+  if (FLAGS_mc_trajectories < 0) {
+    *error = "--mc_trajectories: must be non-negative, got " +
+             std::to_string(FLAGS_mc_trajectories);
+    return false;
+  }
+  Eigen::VectorXd x0 = 0.9 * upper;
+  if (!FLAGS_x0.empty()) {
+    std::vector<double> values;
+    std::string reason;
+    if (!ParseList(FLAGS_x0, &values, &reason)) {
+      *error = "--x0: " + reason;
+      return false;
+    }
+    if (static_cast<int>(values.size()) != n) {
+      *error = "--x0: expected " + std::to_string(n) + " values, got " +
+               std::to_string(values.size());
+      return false;
+    }
+    x0 = Eigen::Map<Eigen::VectorXd>(values.data(), n);
+    if (!x0.allFinite()) {
+      *error = "--x0: values must be finite";
+      return false;
+    }
+  }
+  starts->resize(1 + FLAGS_mc_trajectories, n);
+  starts->row(0) = x0.transpose();
+  if (FLAGS_mc_trajectories > 0) {
+    starts->bottomRows(FLAGS_mc_trajectories) = SamplePoints(
+        Sampling::kUniform, lower, upper, FLAGS_mc_trajectories, DeriveSeed(FLAGS_seed, 7));
+  }
+  return true;
+}
+
+void SetDefault(const char* flag, const std::string& value) {
+  CHECK(!gflags::SetCommandLineOptionWithMode(flag, value.c_str(), gflags::SET_FLAGS_DEFAULT)
+             .empty())
+      << "no flag --" << flag;
+}
+
+bool PrepareOutputs(std::string* error) {
+  if (!FLAGS_save_model.empty()) {
+    const std::string& path = FLAGS_save_model;
+    const size_t slash = path.find_last_of('/');
+    const std::string parent = slash == std::string::npos ? "." : path.substr(0, slash + 1);
+    struct stat info;
+    if (stat(path.c_str(), &info) == 0 && S_ISDIR(info.st_mode)) {
+      *error = "--save_model: " + path + " is a directory";
+      return false;
+    }
+    if (access(parent.c_str(), W_OK | X_OK) != 0) {
+      *error = "--save_model: cannot write in " + parent + ": " + std::strerror(errno);
+      return false;
+    }
+  }
   if (FLAGS_output_dir.empty()) return true;
   const std::string& dir = FLAGS_output_dir;
   struct stat info;
@@ -503,6 +653,17 @@ int Report(const RunRecord& r) {
   out << "  closed loop at 0   max Re(eig) " << st.max_real_part;
   if (st.lqr_available) out << ", |Hess V/2 - P_lqr|/|P| " << st.hessian_mismatch;
   out << ": " << (st.stabilising ? "stabilising" : "NOT stabilising") << "\n";
+  const ClosedLoopReport& c = r.closed_loop.report;
+  if (c.trajectories > 0) {
+    out << "closed loop from " << c.trajectories << " starts over " << r.simulation.horizon
+        << " s\n"
+        << "  converged          " << 100 * c.converged_fraction << "% (|x(T)| <= "
+        << r.simulation.convergence_tolerance << "; LQR " << 100 * c.lqr_converged_fraction
+        << "%)\n"
+        << "  control violation  " << c.max_control_violation << "\n"
+        << "  median |J - V|/V   " << c.median_cost_gap << "\n"
+        << "  mean J / J_lqr     " << c.mean_cost_ratio_vs_lqr << "\n";
+  }
   std::cout << out.str();
   if (!st.stabilising) {
     std::cerr << "warning: the result is not the stabilising solution of the HJB: " << st.message
@@ -512,13 +673,28 @@ int Report(const RunRecord& r) {
   if (!FLAGS_output_dir.empty()) {
     const std::string dir = FLAGS_output_dir + "/";
     std::string error;
-    if (!WriteAll({{dir + "summary.json", SummaryJson(r)},
-                   {dir + "loss_history.csv", LossHistoryCsv(s)},
-                   {dir + "value_grid.csv", ValueGridCsv(r)}},
-                  &error)) {
-      return Fail("--output_dir: " + error);
+    std::vector<std::pair<std::string, std::string>> files = {
+        {dir + "summary.json", SummaryJson(r)},
+        {dir + "loss_history.csv", LossHistoryCsv(s)},
+        {dir + "value_grid.csv", ValueGridCsv(r)}};
+    if (r.closed_loop.report.trajectories > 0) {
+      files.push_back({dir + "trajectories.csv", TrajectoriesCsv(r)});
     }
-    std::cout << "wrote " << dir << "{summary.json, loss_history.csv, value_grid.csv}\n";
+    if (!WriteAll(files, &error)) return Fail("--output_dir: " + error);
+    std::cout << "wrote " << files.size() << " files to " << dir << "\n";
+  }
+  if (!FLAGS_save_model.empty()) {
+    SavedModel saved;
+    saved.problem = r.problem;
+    saved.problem_parameters = FlagValues(true);
+    saved.training_settings = FlagValues(false);
+    saved.domain_lower = r.domain_lower;
+    saved.domain_upper = r.domain_upper;
+    saved.num_controls = r.num_controls;
+    saved.model = r.model;
+    std::string error;
+    if (!SaveModel(FLAGS_save_model, saved, &error)) return Fail("--save_model: " + error);
+    std::cout << "saved the model to " << FLAGS_save_model << "\n";
   }
   return st.stabilising ? kSuccess : kNotStabilising;
 }

@@ -6,6 +6,9 @@
 // prints a one-screen summary and, with --output_dir, writes summary.json, loss_history.csv and
 // value_grid.csv, each through a temporary file renamed into place only after everything worked.
 //
+// With --x0 / --mc_trajectories it also simulates the closed loop under the learned, LQR and
+// (where known) exact policies (trajectories.csv), and --save_model writes the trained model.
+//
 // Exit codes: 0 success; 1 bad input (flags, problem, output directory); 2 the solve failed;
 // 3 the result is not the stabilising solution of the HJB (outputs are still written).
 
@@ -73,20 +76,34 @@ struct RunRecord {
   std::string problem;
   int num_states = 0;
   int num_controls = 0;
+  Eigen::VectorXd domain_lower;
+  Eigen::VectorXd domain_upper;
   SolverOptions options;
+  SimulationOptions simulation;
   SolverSummary summary;
+  ValueModel model;
   ValidationReport validation;
   StabilityReport stability;
   PointMatrix validation_points;
   Eigen::MatrixXd validation_values;  // Validate()'s per-point columns
+  PointMatrix starts;                 // closed-loop starts: --x0, then the Monte Carlo ones
+  MonteCarloResult closed_loop;
 };
 
 // Flags to options; false with "--flag: reason".
 bool OptionsFromFlags(SolverOptions* options, std::string* error);
-// Creates --output_dir if needed and checks it is writable (before any work is done).
-bool PrepareOutputDirectory(std::string* error);
-// Human summary on stdout; files under --output_dir. Returns the exit code.
+bool SimulationFromFlags(SimulationOptions* options, std::string* error);
+// --x0 (default 0.9 times the domain's upper corner) and --mc_trajectories seeded uniform
+// starts in the domain.
+bool StartsFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
+                     PointMatrix* starts, std::string* error);
+// Creates --output_dir if needed and checks it and --save_model's directory are writable
+// (before any work is done).
+bool PrepareOutputs(std::string* error);
+// Human summary on stdout; files under --output_dir and --save_model. Returns the exit code.
 int Report(const RunRecord& record);
+// Sets a flag's default before Init parses the command line: a driver's own defaults.
+void SetDefault(const char* flag, const std::string& value);
 
 template <typename Problem>
 int Run(const std::string& name, const Problem& problem) {
@@ -94,21 +111,27 @@ int Run(const std::string& name, const Problem& problem) {
   record.problem = name;
   record.num_states = Problem::kNumStates;
   record.num_controls = Problem::kNumControls;
+  record.domain_lower = problem.domain.lower;
+  record.domain_upper = problem.domain.upper;
   std::string error;
   if (!ValidateProblem(problem, &error)) return Fail(error);
   if (!OptionsFromFlags(&record.options, &error)) return Fail(error);
-  if (!PrepareOutputDirectory(&error)) return Fail(error);
+  if (!SimulationFromFlags(&record.simulation, &error)) return Fail(error);
+  if (!StartsFromFlags(record.domain_lower, record.domain_upper, &record.starts, &error)) {
+    return Fail(error);
+  }
+  if (!PrepareOutputs(&error)) return Fail(error);
 
-  ValueModel model;
-  if (!Solve(problem, record.options, &model, &record.summary)) {
+  if (!Solve(problem, record.options, &record.model, &record.summary)) {
     std::cerr << "error: " << record.summary.message << "\n";
     return kSolveFailed;
   }
-  record.validation_points = ValidationPoints(problem.domain.lower, problem.domain.upper,
+  record.validation_points = ValidationPoints(record.domain_lower, record.domain_upper,
                                               record.options.model.seed);
   record.validation =
-      Validate(problem, model, record.validation_points, &record.validation_values);
-  record.stability = CheckStability(problem, model);
+      Validate(problem, record.model, record.validation_points, &record.validation_values);
+  record.stability = CheckStability(problem, record.model);
+  record.closed_loop = RunMonteCarlo(problem, record.model, record.starts, record.simulation);
   return Report(record);
 }
 

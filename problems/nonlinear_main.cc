@@ -3,9 +3,8 @@
 //   xtfc_nonlinear [solver flags]
 //   xtfc_nonlinear --u_max=0.5     # the paper's constrained case (clipped control)
 
-#include "gflags/gflags.h"
 #include "problems/driver.h"
-#include "problems/nonlinear.h"
+#include "problems/problem_flags.h"
 
 int main(int argc, char** argv) {
   xtfc::driver::Init(
@@ -14,6 +13,6 @@ int main(int argc, char** argv) {
       &argc, &argv);
   xtfc::Nonlinear problem;
   std::string error;
-  if (!xtfc::driver::ApplyProblemFlags(&problem, &error)) return xtfc::driver::Fail(error);
+  if (!xtfc::driver::BuildProblem(&problem, &error)) return xtfc::driver::Fail(error);
   return xtfc::driver::Run("nonlinear", problem);
 }

@@ -18,6 +18,8 @@ xtfc_test(value_model_test)
 xtfc_test(hjb_residual_test)
 xtfc_test(problems_test)
 xtfc_test(solver_test)
+xtfc_test(simulation_test)
+xtfc_test(model_io_test)
 
 if(XTFC_BUILD_DRIVERS)
   add_executable(driver_test driver_test.cc)
@@ -25,8 +27,12 @@ if(XTFC_BUILD_DRIVERS)
     nlohmann_json::nlohmann_json)
   target_compile_definitions(driver_test PRIVATE
     XTFC_DOUBLE_INTEGRATOR="$<TARGET_FILE:xtfc_double_integrator>"
-    XTFC_NONLINEAR="$<TARGET_FILE:xtfc_nonlinear>")
-  add_dependencies(driver_test xtfc_double_integrator xtfc_nonlinear)
+    XTFC_NONLINEAR="$<TARGET_FILE:xtfc_nonlinear>"
+    XTFC_PENDULUM="$<TARGET_FILE:xtfc_pendulum>"
+    XTFC_DETUMBLING="$<TARGET_FILE:xtfc_detumbling>"
+    XTFC_EVAL="$<TARGET_FILE:xtfc_eval>")
+  add_dependencies(driver_test xtfc_double_integrator xtfc_nonlinear xtfc_pendulum
+    xtfc_detumbling xtfc_eval)
   gtest_discover_tests(driver_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endif()
 

@@ -7,6 +7,7 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
@@ -93,8 +94,9 @@ TEST_F(DriverTest, DoubleIntegratorDefaultsWriteEveryOutput) {
   const std::string grid = Slurp(out / "value_grid.csv");
   EXPECT_EQ(grid.rfind("x1,x2,V,V_exact,abs_error,residual\n", 0), 0u);
   EXPECT_EQ(std::count(grid.begin(), grid.end(), '\n'), 101 * 101 + 1);
-  // Nothing but the three files: no temporaries left behind.
-  EXPECT_EQ(std::distance(fs::directory_iterator(out), fs::directory_iterator()), 3);
+  EXPECT_TRUE(fs::exists(out / "trajectories.csv"));
+  // Nothing but the four files: no temporaries left behind.
+  EXPECT_EQ(std::distance(fs::directory_iterator(out), fs::directory_iterator()), 4);
 }
 
 TEST_F(DriverTest, NonlinearDefaultsReachTheTargets) {
@@ -160,6 +162,12 @@ TEST_F(DriverTest, BadInputFailsCleanly) {
       {"--state_weight=-2", "--state_weight"},
       {"--u_max=-1", "--u_min/--u_max"},
       {"--control_limit=box", "--control_limit"},
+      {"--control_limit=tanh", "--control_limit"},
+      {"--x0=1", "--x0"},
+      {"--mc_trajectories=-1", "--mc_trajectories"},
+      {"--horizon=0", "--horizon"},
+      {"--ode_abs_tolerance=-1", "--ode_abs_tolerance"},
+      {"--save_model=/no/such/dir/m.json", "--save_model"},
   };
   const fs::path out = dir_ / "never";
   for (const auto& c : cases) {
@@ -185,6 +193,135 @@ TEST_F(DriverTest, UnwritableOutputDirectory) {
     fs::permissions(dir_ / "locked", fs::perms::owner_read | fs::perms::owner_exec);
     r = Run(XTFC_NONLINEAR, "--output_dir=" + (dir_ / "locked").string());
     EXPECT_EQ(r.code, 1);
+  }
+}
+
+nlohmann::json Summary(const fs::path& dir) {
+  return nlohmann::json::parse(Slurp(dir / "summary.json"));
+}
+
+// The paper's Problem 3 with the driver's defaults: every one of the 200 Monte Carlo starts (and
+// --x0) converges, the torque limit holds, and the learned policy costs no more than the
+// saturated LQR policy on average.
+TEST_F(DriverTest, PendulumClosedLoop) {
+  const Result r = Run(XTFC_PENDULUM, "--output_dir=" + (dir_ / "run").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json c = Summary(dir_ / "run")["closed_loop"];
+  EXPECT_EQ(c["trajectories"], 201);
+  EXPECT_EQ(c["converged_fraction"].get<double>(), 1.0);
+  EXPECT_LE(c["max_control_violation"].get<double>(), 0.0);
+  EXPECT_LE(c["mean_cost_ratio_vs_lqr"].get<double>(), 1.0);
+  // Realised cost against the learned V (measured 9e-5).
+  EXPECT_LT(c["median_cost_gap"].get<double>(), 1e-2);
+  const std::string t = Slurp(dir_ / "run" / "trajectories.csv");
+  EXPECT_EQ(t.rfind("id,t,x1,x2,u1,cost,policy\n", 0), 0u);
+  EXPECT_NE(t.find(",lqr\n"), std::string::npos);
+}
+
+// Problem 4 with defaults: max |V - V*| / max |V*| <= 1e-6 on 20000 held-out points (measured
+// 2e-8), and every start converges; with --u_max=0.5 too, within the limit.
+TEST_F(DriverTest, DetumblingAccuracyAndClosedLoop) {
+  Result r = Run(XTFC_DETUMBLING, "--output_dir=" + (dir_ / "free").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  nlohmann::json j = Summary(dir_ / "free");
+  EXPECT_EQ(j["validation"]["points"], 20000);
+  EXPECT_LE(j["validation"]["max_abs_value_error"].get<double>() /
+                j["validation"]["max_abs_exact_value"].get<double>(),
+            1e-6);
+  EXPECT_EQ(j["closed_loop"]["converged_fraction"].get<double>(), 1.0);
+
+  r = Run(XTFC_DETUMBLING, "--u_max=0.5 --output_dir=" + (dir_ / "limited").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  j = Summary(dir_ / "limited");
+  EXPECT_TRUE(j["validation"]["max_abs_value_error"].is_null());  // no closed form with limits
+  EXPECT_EQ(j["closed_loop"]["converged_fraction"].get<double>(), 1.0);
+  EXPECT_LE(j["closed_loop"]["max_control_violation"].get<double>(), 0.0);
+}
+
+// The paper's constrained Problem 2.
+TEST_F(DriverTest, NonlinearWithControlLimit) {
+  const Result r = Run(XTFC_NONLINEAR, "--u_max=0.5 --mc_trajectories=100 --output_dir=" +
+                                           (dir_ / "run").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json j = Summary(dir_ / "run");
+  EXPECT_EQ(j["closed_loop"]["converged_fraction"].get<double>(), 1.0);
+  EXPECT_LE(j["closed_loop"]["max_control_violation"].get<double>(), 0.0);
+  EXPECT_EQ(j["settings"]["control_limit"], "");
+}
+
+// A saved model evaluated by xtfc_eval reproduces the driver's V (value_grid.csv, 17 digits) and
+// the control to 1e-12.
+TEST_F(DriverTest, SavedModelReproducesTheDriver) {
+  const fs::path model = dir_ / "model.json";
+  Result r = Run(XTFC_NONLINEAR, "--mc_trajectories=0 --save_model=" + model.string() +
+                                     " --output_dir=" + (dir_ / "run").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  // The validation grid's states, with a header of our own names.
+  std::ifstream grid(dir_ / "run" / "value_grid.csv");
+  std::ofstream points(dir_ / "points.csv");
+  std::string line;
+  std::getline(grid, line);
+  points << "a,b\n";
+  std::vector<double> values;
+  while (std::getline(grid, line)) {
+    std::stringstream row(line);
+    std::string x1, x2, v;
+    std::getline(row, x1, ',');
+    std::getline(row, x2, ',');
+    std::getline(row, v, ',');
+    points << x1 << "," << x2 << "\n";
+    values.push_back(std::stod(v));
+  }
+  points.close();
+  r = Run(XTFC_EVAL, "--model=" + model.string() + " --points=" + (dir_ / "points.csv").string() +
+                         " --out=" + (dir_ / "eval.csv").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  std::ifstream eval(dir_ / "eval.csv");
+  std::getline(eval, line);
+  EXPECT_EQ(line, "a,b,V,dV_dx1,dV_dx2,u1");
+  size_t k = 0;
+  double max_v = 0, max_u = 0;
+  while (std::getline(eval, line)) {
+    std::stringstream row(line);
+    std::string f[6];
+    for (auto& field : f) std::getline(row, field, ',');
+    ASSERT_LT(k, values.size());
+    max_v = std::max(max_v, std::abs(std::stod(f[2]) - values[k++]));
+    // u* = -x1 x2 is what the driver's policy approximates to ~5e-12.
+    max_u = std::max(max_u, std::abs(std::stod(f[5]) + std::stod(f[0]) * std::stod(f[1])));
+  }
+  EXPECT_EQ(k, values.size());
+  EXPECT_LE(max_v, 1e-12);
+  EXPECT_LE(max_u, 1e-9);
+}
+
+TEST_F(DriverTest, EvalRejectsBadInput) {
+  const fs::path model = dir_ / "model.json";
+  ASSERT_EQ(Run(XTFC_DOUBLE_INTEGRATOR, "--mc_trajectories=0 --max_num_iterations=2 --save_model=" +
+                                            model.string()).code, 0);
+  std::ofstream(dir_ / "three.csv") << "1,2,3\n";
+  std::ofstream(dir_ / "text.csv") << "x1,x2\n0.1,0.2\nfoo,0.3\n";
+  std::ofstream(dir_ / "empty.csv") << "x1,x2\n";
+  const std::string text = Slurp(model);
+  std::ofstream(dir_ / "truncated.json") << text.substr(0, text.size() / 3);
+  const struct {
+    std::string args, expect;
+  } cases[] = {
+      {"--points=" + (dir_ / "three.csv").string(), "--model: required"},
+      {"--model=" + model.string(), "--points: required"},
+      {"--model=" + model.string() + " --points=" + (dir_ / "three.csv").string(), "3 columns"},
+      {"--model=" + model.string() + " --points=" + (dir_ / "text.csv").string(), "line 3"},
+      {"--model=" + model.string() + " --points=" + (dir_ / "empty.csv").string(), "no states"},
+      {"--model=" + (dir_ / "truncated.json").string() + " --points=" + (dir_ / "text.csv").string(),
+       "not valid JSON"},
+      {"--model=" + (dir_ / "nope.json").string() + " --points=" + (dir_ / "text.csv").string(),
+       "cannot open"},
+  };
+  for (const auto& c : cases) {
+    const Result r = Run(XTFC_EVAL, c.args + " --out=" + (dir_ / "never.csv").string());
+    EXPECT_EQ(r.code, 1) << c.args;
+    EXPECT_NE(r.err.find(c.expect), std::string::npos) << c.args << ": " << r.err;
+    EXPECT_FALSE(fs::exists(dir_ / "never.csv"));
   }
 }
 

@@ -57,7 +57,7 @@ TYPED_TEST(ProblemTest, LinearizationMatchesFiniteDifferences) {
     problem.Drift(xm, am);
     for (int i = 0; i < n; ++i) EXPECT_NEAR(lin.a(i, c), (ap[i] - am[i]) / (2 * h), 1e-8);
   }
-  // r(x) = x^T Q x for these quadratic costs.
+  // r(x) = x^T Q x for these quadratic costs (up to the central-difference Hessian's rounding).
   double x[n];
   for (int i = 0; i < n; ++i) x[i] = 0.3 - 0.2 * i;
   const Eigen::Map<const Eigen::VectorXd> xv(x, n);
@@ -73,6 +73,10 @@ TYPED_TEST(ProblemTest, ExactValueHasZeroResidual) {
   const Problem problem;
   const ControlLaw<m> law = MakeControlLaw(problem);
   const PointMatrix points = testing::RandomPoints(problem, 200, 3);
+  double probe;
+  if (!ExactValue(problem, points.row(0).data(), &probe)) {
+    GTEST_SKIP() << "no exact solution";
+  }
   for (int p = 0; p < points.rows(); ++p) {
     const double* x = points.row(p).data();
     double v;

@@ -5,13 +5,15 @@
 #include <random>
 
 #include "gtest/gtest.h"
+#include "problems/detumbling.h"
 #include "problems/double_integrator.h"
 #include "problems/nonlinear.h"
+#include "problems/pendulum.h"
 #include "xtfc/xtfc.h"
 
 namespace xtfc::testing {
 
-using AllProblems = ::testing::Types<DoubleIntegrator, Nonlinear>;
+using AllProblems = ::testing::Types<DoubleIntegrator, Nonlinear, Pendulum, Detumbling>;
 
 // A small model with random beta (the residual tests need no trained model).
 template <typename Problem>

@@ -7,8 +7,10 @@
 //   sampling.h     collocation and validation points
 //   hjb_residual.h the per-point Ceres residual blocks (autodiff and structured)
 //   lqr.h          the Riccati equation of the linearisation
+//   model_io.h     saving and loading a trained model (JSON)
 //   solver.h       SolverOptions, SolverSummary, Solve() and its steps
 //   policy.h       the learned controller u(x)
+//   simulation.h   closed-loop simulation (Boost.Odeint) and Monte Carlo statistics
 //   validation.h   errors against exact solutions, HJB residual, stability at the origin
 
 #ifndef XTFC_XTFC_H_
@@ -18,9 +20,11 @@
 #include "xtfc/control.h"
 #include "xtfc/hjb_residual.h"
 #include "xtfc/lqr.h"
+#include "xtfc/model_io.h"
 #include "xtfc/policy.h"
 #include "xtfc/problem.h"
 #include "xtfc/sampling.h"
+#include "xtfc/simulation.h"
 #include "xtfc/solver.h"
 #include "xtfc/validation.h"
 #include "xtfc/value_model.h"

@@ -1,0 +1,48 @@
+// Saving and loading a trained value model, so a controller trained once can be evaluated
+// elsewhere (xtfc_eval, or your own program with Policy).
+//
+// The file is JSON: {"format_version": 1, "problem": name, "problem_parameters": {...},
+// "training_settings": {...}, "num_states", "num_controls", "domain": {"lower", "upper"},
+// "activation", "slope", "origin_constraint", "weight_scale", "bias_scale", "seed",
+// "weights" (N rows of n), "biases" (N), "beta" (N)}. Numbers are written with 17 significant
+// digits, so a loaded model reproduces the saved one's V and u bit for bit. The parameters and
+// settings are string maps (flag name -> value): how the problem was built and trained.
+//
+//   xtfc::SavedModel saved{"pendulum", parameters, settings, lower, upper, m, model};
+//   if (!xtfc::SaveModel("model.json", saved, &error)) ...
+//   xtfc::SavedModel loaded;
+//   if (!xtfc::LoadModel("model.json", &loaded, &error)) ...
+
+#ifndef XTFC_MODEL_IO_H_
+#define XTFC_MODEL_IO_H_
+
+#include <map>
+#include <string>
+
+#include "Eigen/Core"
+#include "xtfc/value_model.h"
+
+namespace xtfc {
+
+constexpr int kModelFormatVersion = 1;
+
+struct SavedModel {
+  std::string problem;
+  std::map<std::string, std::string> problem_parameters;
+  std::map<std::string, std::string> training_settings;
+  Eigen::VectorXd domain_lower;
+  Eigen::VectorXd domain_upper;
+  int num_controls = 0;
+  ValueModel model;
+};
+
+// Writes to path through a temporary file renamed into place: a failed save leaves no file.
+bool SaveModel(const std::string& path, const SavedModel& saved, std::string* error);
+
+// Checks the format version, every shape against num_states / num_hidden, and that every number
+// is finite; a truncated, corrupted or mismatched file gives false and a one-line reason.
+bool LoadModel(const std::string& path, SavedModel* saved, std::string* error);
+
+}  // namespace xtfc
+
+#endif  // XTFC_MODEL_IO_H_

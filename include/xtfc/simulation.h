@@ -1,0 +1,241 @@
+// Closed-loop simulation of a feedback policy, and Monte Carlo statistics over many starts.
+//
+// Integrates x' = A(x) + B(x) pi(x) together with the accumulated running cost
+// J(t) = int_0^t r(x) + g(pi(x)) ds as an extra state, with Boost.Odeint's adaptive Dormand-Prince
+// 5(4) stepper (dense output, so samples every output_step cost no accuracy). For the optimal
+// policy J(infinity) = V(x0): the Monte Carlo report compares the two.
+//
+//   xtfc::SimulationOptions sim;
+//   sim.horizon = 10;
+//   xtfc::Trajectory traj = xtfc::Simulate(problem, xtfc::LearnedController(policy), x0, sim);
+//   xtfc::MonteCarloResult mc = xtfc::RunMonteCarlo(problem, model, starts, sim);
+
+#ifndef XTFC_SIMULATION_H_
+#define XTFC_SIMULATION_H_
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "boost/numeric/odeint.hpp"
+#include "xtfc/lqr.h"
+#include "xtfc/policy.h"
+#include "xtfc/problem.h"
+#include "xtfc/sampling.h"
+
+namespace xtfc {
+
+struct SimulationOptions {
+  // Simulated time [s] and the sampling step of the recorded trajectory.
+  double horizon = 10.0;
+  double output_step = 0.01;
+  // Dormand-Prince error tolerances (absolute and relative, per state). Much tighter than 1e-7
+  // makes the step size collapse on learned policies: their u(x) carries rounding noise from the
+  // large cancelling beta of a near-exact fit, which the error estimator takes for roughness.
+  double abs_tolerance = 1e-6;
+  double rel_tolerance = 1e-6;
+  // A trajectory has converged when |x(horizon)| <= convergence_tolerance.
+  double convergence_tolerance = 1e-3;
+
+  bool IsValid(std::string* error) const;
+};
+
+// One simulated trajectory, sampled every output_step: rows of t, x (n), u (m) and J.
+struct Trajectory {
+  std::vector<double> t;
+  std::vector<double> x;     // size t.size() * n
+  std::vector<double> u;     // size t.size() * m
+  std::vector<double> cost;  // accumulated running cost
+  bool finite = true;        // false if the state blew up (the run stops there)
+
+  const double* final_state(int n) const { return x.data() + x.size() - n; }
+};
+
+// A controller maps x (n values) to u (m values).
+using Controller = std::function<void(const double* x, double* u)>;
+
+template <typename Problem>
+Trajectory Simulate(const Problem& problem, const Controller& controller, const double* x0,
+                    const SimulationOptions& options) {
+  constexpr int n = Problem::kNumStates;
+  constexpr int m = Problem::kNumControls;
+  namespace odeint = boost::numeric::odeint;
+  using State = std::vector<double>;
+  const ControlLaw<m> law = MakeControlLaw(problem);
+
+  auto dynamics = [&](const State& s, State& dsdt, double /*t*/) {
+    double u[m];
+    double a[n];
+    double b[n * m];
+    controller(s.data(), u);
+    problem.Drift(s.data(), a);
+    problem.InputMatrix(s.data(), b);
+    for (int i = 0; i < n; ++i) {
+      dsdt[i] = a[i];
+      for (int k = 0; k < m; ++k) dsdt[i] += b[i * m + k] * u[k];
+    }
+    dsdt[n] = problem.StateCost(s.data()) + law.Cost(u);
+  };
+
+  Trajectory trajectory;
+  auto observe = [&](const State& s, double t) {
+    double u[m];
+    controller(s.data(), u);
+    trajectory.t.push_back(t);
+    trajectory.x.insert(trajectory.x.end(), s.begin(), s.begin() + n);
+    trajectory.u.insert(trajectory.u.end(), u, u + m);
+    trajectory.cost.push_back(s[n]);
+    for (double v : s) trajectory.finite = trajectory.finite && std::isfinite(v);
+  };
+
+  State s(n + 1, 0.0);
+  std::copy(x0, x0 + n, s.begin());
+  auto stepper = odeint::make_dense_output(options.abs_tolerance, options.rel_tolerance,
+                                           odeint::runge_kutta_dopri5<State>());
+  // integrate_const samples on the output grid; a non-finite state ends the run, since the
+  // adaptive stepper would otherwise shrink its step for ever.
+  const int steps = static_cast<int>(std::llround(options.horizon / options.output_step));
+  observe(s, 0.0);
+  stepper.initialize(s, 0.0, options.output_step);
+  for (int k = 1; k <= steps && trajectory.finite; ++k) {
+    const double t = k * options.output_step;
+    while (stepper.current_time() < t) stepper.do_step(dynamics);
+    State sample(n + 1);
+    stepper.calc_state(t, sample);
+    observe(sample, t);
+  }
+  return trajectory;
+}
+
+// The learned policy as a Controller.
+template <typename Problem>
+Controller LearnedController(const Policy<Problem>& policy) {
+  return [policy](const double* x, double* u) { policy.Control(x, u); };
+}
+
+// u = -K x of the linearisation's LQR, limited like the problem's controls: clipped to the box
+// for kClip, saturated smoothly (ubar tanh(u / ubar)) for kTanh, whose cost is infinite on the
+// bound. Returns an empty Controller if the LQR problem has no stabilising solution.
+template <typename Problem>
+Controller LqrController(const Problem& problem, std::string* error) {
+  constexpr int n = Problem::kNumStates;
+  constexpr int m = Problem::kNumControls;
+  const Linearization lin = Linearize(problem);
+  const LqrResult lqr = SolveLqr(lin.a, lin.b, lin.q, lin.r);
+  if (!lqr.success) {
+    *error = lqr.message;
+    return Controller();
+  }
+  const Eigen::MatrixXd k = lqr.k;
+  const ControlLimits<m> limits = GetControlLimits(problem);
+  return [k, limits](const double* x, double* u) {
+    for (int c = 0; c < m; ++c) {
+      double v = 0;
+      for (int i = 0; i < n; ++i) v -= k(c, i) * x[i];
+      if (limits.type == ControlLimitType::kClip) {
+        v = std::min(std::max(v, limits.lower[c]), limits.upper[c]);
+      } else if (limits.type == ControlLimitType::kTanh) {
+        v = limits.upper[c] * std::tanh(v / limits.upper[c]);
+      }
+      u[c] = v;
+    }
+  };
+}
+
+// The exact optimal policy, where the problem knows it (empty Controller otherwise).
+template <typename Problem>
+Controller ExactController(const Problem& problem) {
+  double probe[Problem::kNumStates] = {};
+  double u[Problem::kNumControls];
+  if (!ExactControl(problem, probe, u)) return Controller();
+  return [problem](const double* x, double* out) { ExactControl(problem, x, out); };
+}
+
+struct ClosedLoopReport {
+  int trajectories = 0;
+  // Of the learned policy.
+  double converged_fraction = 0;
+  double max_control_violation = 0;  // max over samples of the distance of u to the box
+  double median_cost_gap = 0;        // median of |J(x0) - V(x0)| / V(x0)
+  double max_final_state_norm = 0;
+  // Of the LQR comparison (NaN where LQR is not available).
+  double lqr_converged_fraction = std::numeric_limits<double>::quiet_NaN();
+  double mean_cost_ratio_vs_lqr = std::numeric_limits<double>::quiet_NaN();  // mean J / J_lqr
+};
+
+struct MonteCarloResult {
+  ClosedLoopReport report;
+  std::vector<Trajectory> learned;
+  std::vector<Trajectory> lqr;    // empty where LQR is not available
+  std::vector<Trajectory> exact;  // empty where the exact policy is unknown
+};
+
+namespace internal {
+double Norm(const double* x, int n);
+double Median(std::vector<double> values);
+}  // namespace internal
+
+// Simulates every row of starts under the learned, LQR and (where known) exact policies.
+template <typename Problem>
+MonteCarloResult RunMonteCarlo(const Problem& problem, const ValueModel& model,
+                               const PointMatrix& starts, const SimulationOptions& options) {
+  constexpr int n = Problem::kNumStates;
+  constexpr int m = Problem::kNumControls;
+  const Policy<Problem> policy(problem, model);
+  const Controller learned = LearnedController(policy);
+  std::string lqr_error;
+  const Controller lqr = LqrController(problem, &lqr_error);
+  const Controller exact = ExactController(problem);
+  const ControlLimits<m> limits = GetControlLimits(problem);
+
+  MonteCarloResult result;
+  ClosedLoopReport& report = result.report;
+  report.trajectories = static_cast<int>(starts.rows());
+  std::vector<double> gaps;
+  double ratio_sum = 0;
+  int converged = 0, lqr_converged = 0;
+  for (int s = 0; s < starts.rows(); ++s) {
+    const double* x0 = starts.row(s).data();
+    result.learned.push_back(Simulate(problem, learned, x0, options));
+    const Trajectory& traj = result.learned.back();
+    const double final_norm = traj.finite ? internal::Norm(traj.final_state(n), n)
+                                          : std::numeric_limits<double>::infinity();
+    report.max_final_state_norm = std::max(report.max_final_state_norm, final_norm);
+    converged += final_norm <= options.convergence_tolerance;
+    if (limits.type != ControlLimitType::kNone) {
+      for (size_t i = 0; i < traj.u.size(); ++i) {
+        const int c = static_cast<int>(i % m);
+        report.max_control_violation =
+            std::max({report.max_control_violation, traj.u[i] - limits.upper[c],
+                      limits.lower[c] - traj.u[i]});
+      }
+    }
+    const double v0 = model.Value(x0);
+    if (v0 > 0) gaps.push_back(std::abs(traj.cost.back() - v0) / v0);
+    if (lqr) {
+      result.lqr.push_back(Simulate(problem, lqr, x0, options));
+      const Trajectory& ref = result.lqr.back();
+      lqr_converged += ref.finite && internal::Norm(ref.final_state(n), n) <=
+                                         options.convergence_tolerance;
+      ratio_sum += traj.cost.back() / ref.cost.back();
+    }
+    if (exact) result.exact.push_back(Simulate(problem, exact, x0, options));
+  }
+  if (report.trajectories > 0) {
+    report.converged_fraction = static_cast<double>(converged) / report.trajectories;
+    report.median_cost_gap = internal::Median(gaps);
+    if (lqr) {
+      report.lqr_converged_fraction = static_cast<double>(lqr_converged) / report.trajectories;
+      report.mean_cost_ratio_vs_lqr = ratio_sum / report.trajectories;
+    }
+  }
+  return result;
+}
+
+}  // namespace xtfc
+
+#endif  // XTFC_SIMULATION_H_

@@ -1,0 +1,97 @@
+// Problem 4 of the paper: spacecraft detumbling.
+//
+//   x' = J^-1 (u - x cross (J x)),   cost int x^T Q x + u^T R u dt,
+//
+// x the body rates [rad/s], u the control torque [N m], J the inertia matrix [kg m^2]. Defaults
+// (the paper's): J = [[20, 1.2, 0.9], [1.2, 17, 1.4], [0.9, 1.4, 15]], Q = R = I, domain
+// [-1, 1]^3, no torque limit.
+//
+// Exact solution when Q R = k^2 I (Q = k^2 R^-1, both diagonal): V* = k x^T J x, u* = -k R^-1 x.
+// With Vx = 2 k J x: B^T Vx = J^-T 2 k J x = 2 k x (J symmetric), so u* = -k R^-1 x; the
+// gyroscopic term does no work, Vx . J^-1 (x cross J x) = 2 k x . (x cross J x) = 0; and the rest,
+// -2 k^2 x^T R^-1 x + x^T Q x + k^2 x^T R^-1 x, vanishes exactly when Q = k^2 R^-1.
+
+#ifndef XTFC_PROBLEMS_DETUMBLING_H_
+#define XTFC_PROBLEMS_DETUMBLING_H_
+
+#include <cmath>
+
+#include "Eigen/Core"
+#include "Eigen/LU"
+#include "xtfc/control.h"
+#include "xtfc/problem.h"
+
+namespace xtfc {
+
+struct Detumbling {
+  static constexpr int kNumStates = 3;
+  static constexpr int kNumControls = 3;
+
+  Detumbling() {
+    inertia << 20, 1.2, 0.9, 1.2, 17, 1.4, 0.9, 1.4, 15;
+    UpdateInverse();
+  }
+
+  // Call after changing inertia.
+  void UpdateInverse() { inertia_inverse = inertia.inverse(); }
+
+  Eigen::Matrix3d inertia;
+  Eigen::Matrix3d inertia_inverse;
+  Eigen::Vector3d state_weight = Eigen::Vector3d::Ones();  // diag Q
+  Eigen::Matrix3d control_weight = Eigen::Matrix3d::Identity();
+  Box<3> domain;
+  ControlLimits<3> control_limits;
+
+  template <typename T>
+  void Drift(const T* x, T* a) const {
+    T h[3];
+    for (int i = 0; i < 3; ++i) h[i] = inertia(i, 0) * x[0] + inertia(i, 1) * x[1] + inertia(i, 2) * x[2];
+    const T c[3] = {x[1] * h[2] - x[2] * h[1], x[2] * h[0] - x[0] * h[2], x[0] * h[1] - x[1] * h[0]};
+    for (int i = 0; i < 3; ++i) {
+      a[i] = -(inertia_inverse(i, 0) * c[0] + inertia_inverse(i, 1) * c[1] +
+               inertia_inverse(i, 2) * c[2]);
+    }
+  }
+  template <typename T>
+  void InputMatrix(const T* /*x*/, T* b) const {
+    for (int i = 0; i < 3; ++i) {
+      for (int k = 0; k < 3; ++k) b[i * 3 + k] = T(inertia_inverse(i, k));
+    }
+  }
+  template <typename T>
+  T StateCost(const T* x) const {
+    return state_weight[0] * x[0] * x[0] + state_weight[1] * x[1] * x[1] +
+           state_weight[2] * x[2] * x[2];
+  }
+
+  bool ExactValue(const double* x, double* v) const {
+    double k;
+    if (!ExactGain(&k)) return false;
+    const Eigen::Map<const Eigen::Vector3d> w(x);
+    *v = k * w.dot(inertia * w);
+    return true;
+  }
+  bool ExactControl(const double* x, double* u) const {
+    double k;
+    if (!ExactGain(&k)) return false;
+    for (int i = 0; i < 3; ++i) u[i] = -k * x[i] / control_weight(i, i);
+    return true;
+  }
+
+  // k with Q R = k^2 I, when R is diagonal, Q R a multiple of I and the torque is unlimited.
+  bool ExactGain(double* k) const {
+    if (control_limits.type != ControlLimitType::kNone) return false;
+    const Eigen::Matrix3d off = control_weight - Eigen::Matrix3d(control_weight.diagonal().asDiagonal());
+    if (off.cwiseAbs().maxCoeff() > 0) return false;
+    const double k2 = state_weight[0] * control_weight(0, 0);
+    for (int i = 1; i < 3; ++i) {
+      if (std::abs(state_weight[i] * control_weight(i, i) - k2) > 1e-14 * k2) return false;
+    }
+    *k = std::sqrt(k2);
+    return true;
+  }
+};
+
+}  // namespace xtfc
+
+#endif  // XTFC_PROBLEMS_DETUMBLING_H_

@@ -1,0 +1,24 @@
+// xtfc_detumbling: Problem 4 of the paper, spacecraft detumbling, x' = J^-1 (u - x cross J x).
+//
+//   xtfc_detumbling [--inertia=20,1.2,0.9,1.2,17,1.4,0.9,1.4,15 --q_diag=1,1,1 --r_diag=1,1,1]
+//                   [--u_max=0.5] [solver flags]
+
+#include "problems/driver.h"
+#include "problems/problem_flags.h"
+
+int main(int argc, char** argv) {
+  // Body rates decay with time constant ~J / k ~ 20 s: 200 s brings |x| from 1.7 below 1e-3.
+  xtfc::driver::SetDefault("horizon", "200");
+  // 3-D needs more neurons and points than the 2-D problems: 300 x 2000 reaches
+  // max |V - V*| / max |V*| ~ 2e-8 in under a second (100 neurons stall near 1e-5).
+  xtfc::driver::SetDefault("num_hidden", "300");
+  xtfc::driver::SetDefault("num_points", "2000");
+  xtfc::driver::Init(
+      "Learns the optimal detumbling controller of a rigid spacecraft (the paper's Problem 4) "
+      "from the HJB equation with X-TFC and Ceres.\nUsage: xtfc_detumbling [flags]",
+      &argc, &argv);
+  xtfc::Detumbling problem;
+  std::string error;
+  if (!xtfc::driver::BuildProblem(&problem, &error)) return xtfc::driver::Fail(error);
+  return xtfc::driver::Run("detumbling", problem);
+}

@@ -1,0 +1,127 @@
+#include "problems/problem_flags.h"
+
+#include <cmath>
+#include <vector>
+
+#include "gflags/gflags.h"
+#include "problems/driver.h"
+
+DECLARE_string(control_weight);
+
+// Problem 1.
+DEFINE_double(state_weight, 0.5, "Double integrator: q in r(x) = q x^T x (the paper: 1/2).");
+// Problem 3.
+DEFINE_double(mass, 1.0, "Pendulum: mass m [kg].");
+DEFINE_double(length, 0.5, "Pendulum: distance d of the centre of mass from the hinge [m].");
+DEFINE_double(inertia_com, 1.0 / 12.0, "Pendulum: inertia I about the centre of mass [kg m^2].");
+DEFINE_double(gravity, 9.81, "Pendulum: gravity g [m/s^2].");
+// Problems 3 and 4.
+DEFINE_string(q_diag, "", "Pendulum, detumbling: diagonal of Q, n comma-separated values "
+                          "(default: ones).");
+DEFINE_string(r_diag, "", "Detumbling: diagonal of R, 3 comma-separated values (default: ones; "
+                          "--control_weight sets a full R).");
+// Problem 4.
+DEFINE_string(inertia, "", "Detumbling: inertia matrix J, 9 numbers row-major [kg m^2] (default: "
+                           "the paper's).");
+
+namespace xtfc::driver {
+namespace {
+
+bool Positive(const char* flag, double value, std::string* error) {
+  if (std::isfinite(value) && value > 0) return true;
+  *error = std::string("--") + flag + ": must be positive and finite";
+  return false;
+}
+
+// A comma-separated list of `size` positive numbers.
+bool PositiveList(const char* flag, const std::string& text, int size, std::vector<double>* values,
+                  std::string* error) {
+  std::string reason;
+  if (!ParseList(text, values, &reason)) {
+    *error = std::string("--") + flag + ": " + reason;
+    return false;
+  }
+  if (static_cast<int>(values->size()) != size) {
+    *error = std::string("--") + flag + ": expected " + std::to_string(size) + " values, got " +
+             std::to_string(values->size());
+    return false;
+  }
+  for (double v : *values) {
+    if (!(std::isfinite(v) && v > 0)) {
+      *error = std::string("--") + flag + ": values must be positive and finite";
+      return false;
+    }
+  }
+  return true;
+}
+
+}  // namespace
+
+bool BuildProblem(DoubleIntegrator* problem, std::string* error) {
+  if (!Positive("state_weight", FLAGS_state_weight, error)) return false;
+  problem->state_weight = FLAGS_state_weight;
+  return ApplyProblemFlags(problem, error);
+}
+
+bool BuildProblem(Nonlinear* problem, std::string* error) {
+  return ApplyProblemFlags(problem, error);
+}
+
+bool BuildProblem(Pendulum* problem, std::string* error) {
+  if (!Positive("mass", FLAGS_mass, error) || !Positive("length", FLAGS_length, error) ||
+      !Positive("gravity", FLAGS_gravity, error)) {
+    return false;
+  }
+  if (!(std::isfinite(FLAGS_inertia_com) && FLAGS_inertia_com >= 0)) {
+    *error = "--inertia_com: must be non-negative and finite";
+    return false;
+  }
+  problem->mass = FLAGS_mass;
+  problem->length = FLAGS_length;
+  problem->inertia = FLAGS_inertia_com;
+  problem->gravity = FLAGS_gravity;
+  std::vector<double> q;
+  if (!FLAGS_q_diag.empty()) {
+    if (!PositiveList("q_diag", FLAGS_q_diag, 2, &q, error)) return false;
+    problem->state_weight << q[0], q[1];
+  }
+  return ApplyProblemFlags(problem, error);
+}
+
+bool BuildProblem(Detumbling* problem, std::string* error) {
+  std::vector<double> values;
+  if (!FLAGS_inertia.empty()) {
+    std::string reason;
+    if (!ParseList(FLAGS_inertia, &values, &reason)) {
+      *error = "--inertia: " + reason;
+      return false;
+    }
+    if (values.size() != 9) {
+      *error = "--inertia: expected 9 values, got " + std::to_string(values.size());
+      return false;
+    }
+    problem->inertia = Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(values.data());
+    if (!internal::ValidateControlWeight(problem->inertia, &reason)) {
+      // The same test as for R: an inertia matrix is symmetric positive definite.
+      *error = "--inertia: " + reason.replace(0, std::string("control weight R").size(),
+                                              "the inertia matrix");
+      return false;
+    }
+    problem->UpdateInverse();
+  }
+  if (!FLAGS_q_diag.empty()) {
+    if (!PositiveList("q_diag", FLAGS_q_diag, 3, &values, error)) return false;
+    problem->state_weight << values[0], values[1], values[2];
+  }
+  if (!FLAGS_r_diag.empty()) {
+    if (!FLAGS_control_weight.empty()) {
+      *error = "--r_diag: give either --r_diag or --control_weight, not both";
+      return false;
+    }
+    if (!PositiveList("r_diag", FLAGS_r_diag, 3, &values, error)) return false;
+    problem->control_weight = Eigen::Vector3d(values[0], values[1], values[2]).asDiagonal();
+  }
+  return ApplyProblemFlags(problem, error);
+}
+
+}  // namespace xtfc::driver

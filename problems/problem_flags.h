@@ -1,0 +1,27 @@
+// Building each of the paper's problems from its command-line flags.
+//
+// Each Build function applies the problem's own flags (defined in problems/<name>_flags.cc) and
+// then the flags every problem shares (domain, control weight, limits; driver.h), and validates
+// the result. The drivers call them on the user's command line; xtfc_eval calls them after
+// restoring the flags saved with a model, so a saved model's problem is rebuilt by the same code.
+
+#ifndef XTFC_PROBLEMS_PROBLEM_FLAGS_H_
+#define XTFC_PROBLEMS_PROBLEM_FLAGS_H_
+
+#include <string>
+
+#include "problems/detumbling.h"
+#include "problems/double_integrator.h"
+#include "problems/nonlinear.h"
+#include "problems/pendulum.h"
+
+namespace xtfc::driver {
+
+bool BuildProblem(DoubleIntegrator* problem, std::string* error);
+bool BuildProblem(Nonlinear* problem, std::string* error);
+bool BuildProblem(Pendulum* problem, std::string* error);
+bool BuildProblem(Detumbling* problem, std::string* error);
+
+}  // namespace xtfc::driver
+
+#endif  // XTFC_PROBLEMS_PROBLEM_FLAGS_H_

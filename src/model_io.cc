@@ -1,0 +1,208 @@
+#include "xtfc/model_io.h"
+
+#include <unistd.h>
+
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+#include "nlohmann/json.hpp"
+
+namespace xtfc {
+namespace {
+
+using nlohmann::json;
+
+json VectorToJson(const Eigen::VectorXd& v) {
+  json a = json::array();
+  for (int i = 0; i < v.size(); ++i) a.push_back(v[i]);
+  return a;
+}
+
+// Reads a JSON array of `size` finite numbers (size < 0: any length).
+bool JsonToVector(const json& j, const char* name, int size, Eigen::VectorXd* v,
+                  std::string* error) {
+  if (!j.is_array() || (size >= 0 && static_cast<int>(j.size()) != size)) {
+    *error = std::string("'") + name + "' must be an array of " +
+             (size >= 0 ? std::to_string(size) : std::string("n")) + " numbers";
+    return false;
+  }
+  v->resize(static_cast<int>(j.size()));
+  for (size_t i = 0; i < j.size(); ++i) {
+    if (!j[i].is_number() || !std::isfinite(j[i].get<double>())) {
+      *error = std::string("'") + name + "' holds a non-finite or non-numeric entry at " +
+               std::to_string(i);
+      return false;
+    }
+    (*v)[static_cast<int>(i)] = j[i].get<double>();
+  }
+  return true;
+}
+
+json MapToJson(const std::map<std::string, std::string>& m) {
+  json j = json::object();
+  for (const auto& [k, v] : m) j[k] = v;
+  return j;
+}
+
+bool JsonToMap(const json& j, const char* name, std::map<std::string, std::string>* m,
+               std::string* error) {
+  if (!j.is_object()) {
+    *error = std::string("'") + name + "' must be an object of strings";
+    return false;
+  }
+  m->clear();
+  for (const auto& [k, v] : j.items()) {
+    if (!v.is_string()) {
+      *error = std::string("'") + name + "." + k + "' must be a string";
+      return false;
+    }
+    (*m)[k] = v.get<std::string>();
+  }
+  return true;
+}
+
+}  // namespace
+
+bool SaveModel(const std::string& path, const SavedModel& saved, std::string* error) {
+  const ValueModel& model = saved.model;
+  const ValueModelOptions& o = model.options();
+  json j;
+  j["format_version"] = kModelFormatVersion;
+  j["problem"] = saved.problem;
+  j["problem_parameters"] = MapToJson(saved.problem_parameters);
+  j["training_settings"] = MapToJson(saved.training_settings);
+  j["num_states"] = model.num_states();
+  j["num_controls"] = saved.num_controls;
+  j["num_hidden"] = model.num_hidden();
+  j["domain"] = {{"lower", VectorToJson(saved.domain_lower)},
+                 {"upper", VectorToJson(saved.domain_upper)}};
+  j["activation"] = ActivationToString(o.activation);
+  j["slope"] = o.slope;
+  j["origin_constraint"] = OriginConstraintToString(o.origin_constraint);
+  j["weight_scale"] = o.weight_scale;
+  j["bias_scale"] = o.bias_scale;
+  j["seed"] = o.seed;
+  json weights = json::array();
+  for (int r = 0; r < model.num_hidden(); ++r) {
+    weights.push_back(VectorToJson(model.weights().row(r).transpose()));
+  }
+  j["weights"] = weights;
+  j["biases"] = VectorToJson(model.biases());
+  j["beta"] = VectorToJson(model.beta());
+
+  const std::string temporary = path + ".tmp." + std::to_string(getpid());
+  {
+    std::ofstream out(temporary, std::ios::trunc);
+    out << j.dump(1) << "\n";
+    out.close();
+    if (!out) {
+      std::remove(temporary.c_str());
+      *error = "cannot write " + temporary + ": " + std::strerror(errno);
+      return false;
+    }
+  }
+  if (std::rename(temporary.c_str(), path.c_str()) != 0) {
+    *error = "cannot rename " + temporary + " to " + path + ": " + std::strerror(errno);
+    std::remove(temporary.c_str());
+    return false;
+  }
+  return true;
+}
+
+bool LoadModel(const std::string& path, SavedModel* saved, std::string* error) {
+  std::ifstream in(path);
+  if (!in) {
+    *error = "cannot open " + path + ": " + std::strerror(errno);
+    return false;
+  }
+  // Parse without exceptions: a malformed file yields a discarded value.
+  const json j = json::parse(in, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded() || !j.is_object()) {
+    *error = path + " is not valid JSON (truncated or corrupted?)";
+    return false;
+  }
+  auto fail = [&](const std::string& why) {
+    *error = path + ": " + why;
+    return false;
+  };
+  if (!j.contains("format_version") || !j["format_version"].is_number_integer()) {
+    return fail("no format_version: not an xtfc model file");
+  }
+  if (j["format_version"].get<int>() != kModelFormatVersion) {
+    return fail("format_version " + std::to_string(j["format_version"].get<int>()) +
+                " is not supported (this build reads " + std::to_string(kModelFormatVersion) +
+                ")");
+  }
+  for (const char* key : {"problem", "activation", "origin_constraint"}) {
+    if (!j.contains(key) || !j[key].is_string()) return fail(std::string("missing '") + key + "'");
+  }
+  for (const char* key : {"num_states", "num_controls", "num_hidden"}) {
+    if (!j.contains(key) || !j[key].is_number_integer() || j[key].get<int>() <= 0) {
+      return fail(std::string("'") + key + "' must be a positive integer");
+    }
+  }
+  for (const char* key : {"slope", "weight_scale", "bias_scale"}) {
+    if (!j.contains(key) || !j[key].is_number() || !std::isfinite(j[key].get<double>())) {
+      return fail(std::string("'") + key + "' must be a finite number");
+    }
+  }
+  const int n = j["num_states"].get<int>();
+  const int num_hidden = j["num_hidden"].get<int>();
+  ValueModelOptions options;
+  options.num_hidden = num_hidden;
+  if (!StringToActivation(j["activation"].get<std::string>(), &options.activation)) {
+    return fail("unknown activation '" + j["activation"].get<std::string>() + "'");
+  }
+  if (!StringToOriginConstraint(j["origin_constraint"].get<std::string>(),
+                                &options.origin_constraint)) {
+    return fail("unknown origin_constraint '" + j["origin_constraint"].get<std::string>() + "'");
+  }
+  options.slope = j["slope"].get<double>();
+  options.weight_scale = j["weight_scale"].get<double>();
+  options.bias_scale = j["bias_scale"].get<double>();
+  if (j.contains("seed") && j["seed"].is_number_unsigned()) options.seed = j["seed"].get<uint64_t>();
+  std::string reason;
+  if (!options.IsValid(&reason)) return fail(reason);
+
+  Eigen::VectorXd biases, beta, row;
+  if (!j.contains("weights") || !j["weights"].is_array() ||
+      static_cast<int>(j["weights"].size()) != num_hidden) {
+    return fail("'weights' must be " + std::to_string(num_hidden) + " rows of " +
+                std::to_string(n) + " numbers");
+  }
+  Eigen::MatrixXd weights(num_hidden, n);
+  for (int r = 0; r < num_hidden; ++r) {
+    if (!JsonToVector(j["weights"][r], "weights row", n, &row, &reason)) return fail(reason);
+    weights.row(r) = row.transpose();
+  }
+  if (!j.contains("biases") || !JsonToVector(j["biases"], "biases", num_hidden, &biases, &reason)) {
+    return fail(j.contains("biases") ? reason : "missing 'biases'");
+  }
+  if (!j.contains("beta") || !JsonToVector(j["beta"], "beta", num_hidden, &beta, &reason)) {
+    return fail(j.contains("beta") ? reason : "missing 'beta'");
+  }
+  if (!j.contains("domain") || !j["domain"].is_object() || !j["domain"].contains("lower") ||
+      !j["domain"].contains("upper") ||
+      !JsonToVector(j["domain"]["lower"], "domain.lower", n, &saved->domain_lower, &reason) ||
+      !JsonToVector(j["domain"]["upper"], "domain.upper", n, &saved->domain_upper, &reason)) {
+    return fail(reason.empty() ? "missing 'domain'" : reason);
+  }
+  if (!j.contains("problem_parameters") ||
+      !JsonToMap(j["problem_parameters"], "problem_parameters", &saved->problem_parameters,
+                 &reason) ||
+      !j.contains("training_settings") ||
+      !JsonToMap(j["training_settings"], "training_settings", &saved->training_settings,
+                 &reason)) {
+    return fail(reason.empty() ? "missing 'problem_parameters' or 'training_settings'" : reason);
+  }
+  saved->problem = j["problem"].get<std::string>();
+  saved->num_controls = j["num_controls"].get<int>();
+  saved->model = ValueModel(options, weights, biases, beta);
+  return true;
+}
+
+}  // namespace xtfc

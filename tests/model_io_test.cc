@@ -1,0 +1,96 @@
+#include "xtfc/model_io.h"
+
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "tests/test_problems.h"
+
+namespace xtfc {
+namespace {
+
+namespace fs = std::filesystem;
+
+class ModelIoTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("xtfc_model_io_" + std::to_string(getpid()));
+    fs::create_directories(dir_);
+    const DoubleIntegrator problem;
+    saved_.problem = "double_integrator";
+    saved_.problem_parameters = {{"state_weight", "0.5"}};
+    saved_.training_settings = {{"num_hidden", "20"}};
+    saved_.domain_lower = problem.domain.lower;
+    saved_.domain_upper = problem.domain.upper;
+    saved_.num_controls = 1;
+    saved_.model = testing::RandomModel(problem, 20, 3);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string Path(const char* name) const { return (dir_ / name).string(); }
+  void Write(const char* name, const std::string& text) const { std::ofstream(Path(name)) << text; }
+  std::string Read(const char* name) const {
+    std::ifstream in(Path(name));
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  }
+
+  fs::path dir_;
+  SavedModel saved_;
+};
+
+// Round trip: the loaded model is the saved one bit for bit (17 significant digits).
+TEST_F(ModelIoTest, RoundTrip) {
+  std::string error;
+  ASSERT_TRUE(SaveModel(Path("m.json"), saved_, &error)) << error;
+  SavedModel loaded;
+  ASSERT_TRUE(LoadModel(Path("m.json"), &loaded, &error)) << error;
+  EXPECT_EQ(loaded.problem, "double_integrator");
+  EXPECT_EQ(loaded.problem_parameters, saved_.problem_parameters);
+  EXPECT_EQ(loaded.training_settings, saved_.training_settings);
+  EXPECT_EQ(loaded.model.weights(), saved_.model.weights());
+  EXPECT_EQ(loaded.model.biases(), saved_.model.biases());
+  EXPECT_EQ(loaded.model.beta(), saved_.model.beta());
+  const double x[2] = {0.3, -0.8};
+  EXPECT_EQ(loaded.model.Value(x), saved_.model.Value(x));
+  EXPECT_EQ(loaded.num_controls, 1);
+  // No temporary left behind.
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir_), fs::directory_iterator()), 1);
+}
+
+TEST_F(ModelIoTest, RejectsBadFiles) {
+  std::string error;
+  ASSERT_TRUE(SaveModel(Path("m.json"), saved_, &error));
+  const std::string good = Read("m.json");
+  SavedModel loaded;
+  auto expect_error = [&](const std::string& text, const std::string& words) {
+    Write("bad.json", text);
+    EXPECT_FALSE(LoadModel(Path("bad.json"), &loaded, &error)) << words;
+    EXPECT_NE(error.find(words), std::string::npos) << error;
+  };
+  expect_error(good.substr(0, good.size() / 2), "not valid JSON");
+  expect_error("", "not valid JSON");
+  expect_error("[1, 2]", "not valid JSON");
+  auto edit = [&](const std::string& from, const std::string& to) {
+    std::string text = good;
+    const size_t at = text.find(from);
+    EXPECT_NE(at, std::string::npos) << from;
+    return text.replace(at, from.size(), to);
+  };
+  expect_error(edit("\"format_version\": 1", "\"format_version\": 7"), "format_version 7");
+  expect_error(edit("\"num_hidden\": 20", "\"num_hidden\": 21"), "weights");
+  expect_error(edit("\"num_states\": 2", "\"num_states\": 3"), "weights row");
+  expect_error(edit("\"activation\": \"swish\"", "\"activation\": \"relu\""), "activation");
+  expect_error(edit("\"beta\": [", "\"beta\": [\"x\","), "beta");
+  EXPECT_FALSE(LoadModel(Path("missing.json"), &loaded, &error));
+  EXPECT_NE(error.find("cannot open"), std::string::npos);
+}
+
+TEST_F(ModelIoTest, UnwritablePathFailsCleanly) {
+  std::string error;
+  EXPECT_FALSE(SaveModel(Path("no/such/dir/m.json"), saved_, &error));
+  EXPECT_NE(error.find("cannot write"), std::string::npos) << error;
+}
+
+}  // namespace
+}  // namespace xtfc

@@ -1,0 +1,98 @@
+#include "xtfc/simulation.h"
+
+#include <cmath>
+
+#include "tests/test_problems.h"
+
+namespace xtfc {
+namespace {
+
+// Under the exact optimal policy the realised cost J(x0) over a long horizon is V*(x0): checks
+// the integrator and the accumulated-cost state together. 20 s leaves exp(-0.87 * 20) ~ 3e-8 of
+// V in the tail; the 1e-10 tolerances keep the integration error far below that.
+TEST(Simulate, ExactPolicyRealisesTheValue) {
+  const DoubleIntegrator problem;
+  SimulationOptions options;
+  options.horizon = 20;
+  options.output_step = 0.05;
+  options.abs_tolerance = options.rel_tolerance = 1e-10;
+  const double x0[2] = {0.7, -0.4};
+  const Trajectory t = Simulate(problem, ExactController(problem), x0, options);
+  ASSERT_TRUE(t.finite);
+  ASSERT_EQ(t.t.size(), 401u);
+  EXPECT_DOUBLE_EQ(t.t.back(), 20.0);
+  double v;
+  ASSERT_TRUE(ExactValue(problem, x0, &v));
+  EXPECT_NEAR(t.cost.back(), v, 1e-6 * v);
+  EXPECT_LT(internal::Norm(t.final_state(2), 2), 1e-6);
+  // The recorded control is the policy at the recorded state.
+  EXPECT_NEAR(t.u[0], -x0[0] - std::sqrt(3.0) * x0[1], 1e-12);
+}
+
+// Closed form check of the integration itself: x' = x2, x2' = u with u = 0 is x1 = x1(0) + t x2(0).
+TEST(Simulate, OpenLoopMatchesTheClosedForm) {
+  const DoubleIntegrator problem;
+  SimulationOptions options;
+  options.horizon = 2;
+  options.output_step = 0.5;
+  const double x0[2] = {0.1, 0.3};
+  const Trajectory t =
+      Simulate(problem, [](const double*, double* u) { u[0] = 0; }, x0, options);
+  ASSERT_EQ(t.t.size(), 5u);
+  EXPECT_NEAR(t.x[2 * 4], 0.1 + 2 * 0.3, 1e-9);
+  // J = int q |x|^2 = 0.5 * int (0.1 + 0.3 s)^2 + 0.09 ds over [0, 2].
+  const double expected = 0.5 * (((0.1 + 0.6) * (0.1 + 0.6) * (0.1 + 0.6) - 0.001) / 0.9 + 0.18);
+  EXPECT_NEAR(t.cost.back(), expected, 1e-9);
+}
+
+TEST(MonteCarlo, LearnedDoubleIntegratorMatchesExactAndLqr) {
+  const DoubleIntegrator problem;
+  ValueModel model;
+  SolverSummary summary;
+  ASSERT_TRUE(Solve(problem, SolverOptions(), &model, &summary));
+  SimulationOptions options;
+  options.horizon = 15;
+  const PointMatrix starts = SamplePoints(Sampling::kUniform, problem.domain.lower,
+                                          problem.domain.upper, 10, 4);
+  const MonteCarloResult mc = RunMonteCarlo(problem, model, starts, options);
+  EXPECT_EQ(mc.report.trajectories, 10);
+  EXPECT_EQ(mc.report.converged_fraction, 1.0);
+  EXPECT_EQ(mc.lqr.size(), 10u);
+  EXPECT_EQ(mc.exact.size(), 10u);
+  // Linear problem: the learned, LQR and exact policies coincide to the fit's accuracy; the gap
+  // is the 1e-6 ODE tolerance's.
+  EXPECT_NEAR(mc.report.mean_cost_ratio_vs_lqr, 1.0, 1e-5);
+  EXPECT_LT(mc.report.median_cost_gap, 1e-4);
+}
+
+// The clipped LQR comparison honours the box, and the tanh one stays inside it.
+TEST(LqrController, Limits) {
+  Pendulum pendulum;
+  std::string error;
+  const Controller clipped = LqrController(pendulum, &error);
+  ASSERT_TRUE(clipped) << error;
+  const double far[2] = {1.5, 2.0};
+  double u;
+  clipped(far, &u);
+  EXPECT_EQ(u, -8.0);
+  pendulum.control_limits.type = ControlLimitType::kTanh;
+  const Controller smooth = LqrController(pendulum, &error);
+  smooth(far, &u);
+  EXPECT_GT(u, -8.0);
+  EXPECT_LT(u, -7.0);
+}
+
+TEST(SimulationOptions, Validation) {
+  SimulationOptions options;
+  std::string error;
+  EXPECT_TRUE(options.IsValid(&error));
+  options.horizon = -1;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("horizon"), std::string::npos);
+  options = SimulationOptions();
+  options.abs_tolerance = std::nan("");
+  EXPECT_FALSE(options.IsValid(&error));
+}
+
+}  // namespace
+}  // namespace xtfc
