@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <iomanip>
 #include <limits>
@@ -594,14 +595,11 @@ bool PrepareOutputs(std::string* error) {
   }
   if (FLAGS_output_dir.empty()) return true;
   const std::string& dir = FLAGS_output_dir;
-  struct stat info;
-  if (stat(dir.c_str(), &info) != 0) {
-    if (mkdir(dir.c_str(), 0755) != 0) {
-      *error = "--output_dir: cannot create " + dir + ": " + std::strerror(errno);
-      return false;
-    }
-  } else if (!S_ISDIR(info.st_mode)) {
-    *error = "--output_dir: " + dir + " exists and is not a directory";
+  std::error_code code;
+  std::filesystem::create_directories(dir, code);  // like mkdir -p; fine if it exists
+  if (!std::filesystem::is_directory(dir)) {
+    *error = "--output_dir: cannot create the directory " + dir +
+             (code ? ": " + code.message() : std::string(": a file is in the way"));
     return false;
   }
   if (access(dir.c_str(), W_OK | X_OK) != 0) {

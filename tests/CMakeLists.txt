@@ -45,3 +45,14 @@ add_test(NAME install_test
     -DBUILD_TYPE=${CMAKE_BUILD_TYPE}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/install_test/run.cmake)
 set_tests_properties(install_test PROPERTIES TIMEOUT 900)
+
+# The figures: a driver's output through tools/plot.py (Debian's python3 with matplotlib).
+if(XTFC_BUILD_DRIVERS)
+  add_test(NAME plot_test
+    COMMAND ${CMAKE_COMMAND}
+      -DDRIVER=$<TARGET_FILE:xtfc_nonlinear>
+      -DPYTHON=/usr/bin/python3
+      -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+      -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/plot_test
+      -P ${CMAKE_CURRENT_SOURCE_DIR}/plot_test.cmake)
+endif()

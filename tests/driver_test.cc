@@ -185,7 +185,7 @@ TEST_F(DriverTest, UnwritableOutputDirectory) {
   Result r = Run(XTFC_NONLINEAR, "--output_dir=" + (dir_ / "file").string());
   EXPECT_EQ(r.code, 1);
   EXPECT_EQ(r.err.rfind("error: --output_dir", 0), 0u) << r.err;
-  r = Run(XTFC_NONLINEAR, "--output_dir=" + (dir_ / "missing" / "deeper").string());
+  r = Run(XTFC_NONLINEAR, "--output_dir=" + (dir_ / "file" / "deeper").string());
   EXPECT_EQ(r.code, 1);
   EXPECT_EQ(r.err.rfind("error: --output_dir", 0), 0u) << r.err;
   if (geteuid() != 0) {  // root writes anywhere

@@ -1,4 +1,4 @@
-#!/usr/bin/env python3
+#!/usr/bin/python3
 """Figures from an xtfc driver's output directory (the paper's Section III figures).
 
 Usage:

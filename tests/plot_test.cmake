@@ -1,0 +1,21 @@
+# Runs a driver, then tools/plot.py on its output directory, and checks the figures exist.
+file(REMOVE_RECURSE ${WORK_DIR})
+execute_process(COMMAND ${DRIVER} --mc_trajectories=5 --output_dir=${WORK_DIR} OUTPUT_QUIET
+                RESULT_VARIABLE code)
+if(NOT code EQUAL 0)
+  message(FATAL_ERROR "driver failed (${code})")
+endif()
+execute_process(COMMAND ${PYTHON} ${SOURCE_DIR}/tools/plot.py ${WORK_DIR} RESULT_VARIABLE code)
+if(NOT code EQUAL 0)
+  message(FATAL_ERROR "plot.py failed (${code})")
+endif()
+foreach(figure value value_error residual loss trajectories phase)
+  if(NOT EXISTS ${WORK_DIR}/${figure}.png)
+    message(FATAL_ERROR "plot.py wrote no ${figure}.png")
+  endif()
+endforeach()
+execute_process(COMMAND ${PYTHON} ${SOURCE_DIR}/tools/plot.py ${WORK_DIR}/missing
+                RESULT_VARIABLE code ERROR_VARIABLE err)
+if(code EQUAL 0 OR NOT err MATCHES "^error: ")
+  message(FATAL_ERROR "plot.py on a missing directory: exit ${code}, '${err}'")
+endif()
