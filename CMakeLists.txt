@@ -37,9 +37,14 @@ target_include_directories(xtfc
     $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
   PRIVATE
     ${CMAKE_CURRENT_SOURCE_DIR})
+# LAPACK (and its BLAS) go first, with --no-as-needed, so that the system's BLAS/LAPACK (OpenBLAS
+# where installed) provides dgemm_, dgeqrf_ and friends for the whole program. Debian's libceres
+# also pulls in ATLAS' BLAS; were it searched first, every LAPACK call, ours and Ceres' LAPACK
+# path alike, would run on ATLAS' kernels (measured 3-5x slower here).
+target_link_options(xtfc INTERFACE "LINKER:--no-as-needed")
 target_link_libraries(xtfc
-  PUBLIC Ceres::ceres Eigen3::Eigen Boost::headers
-  PRIVATE LAPACK::LAPACK nlohmann_json::nlohmann_json)
+  PUBLIC LAPACK::LAPACK Ceres::ceres Eigen3::Eigen Boost::headers
+  PRIVATE nlohmann_json::nlohmann_json)
 target_compile_options(xtfc PRIVATE -Wall -Wextra)
 set_target_properties(xtfc PROPERTIES POSITION_INDEPENDENT_CODE ON)
 

@@ -232,6 +232,7 @@ std::string SummaryJson(const RunRecord& r) {
       {"termination", ran_ceres ? Lower(ceres::TerminationTypeToString(s.ceres.termination_type))
                                 : "no_refinement"},
       {"message", s.ceres.message},
+      {"refinement_note", s.refinement_note},
       {"minimizer", Lower(ceres::MinimizerTypeToString(r.options.ceres.minimizer_type))},
       {"trust_region_strategy",
        Lower(ceres::TrustRegionStrategyTypeToString(r.options.ceres.trust_region_strategy_type))},
@@ -637,6 +638,7 @@ int Report(const RunRecord& r) {
         << JacobianTypeToString(o.jacobian) << " Jacobian)\n"
         << "  cost               " << s.initial_cost << " -> " << s.final_cost << " ("
         << Lower(ceres::TerminationTypeToString(s.ceres.termination_type)) << ")\n";
+    if (!s.refinement_note.empty()) out << "  note               " << s.refinement_note << "\n";
   }
   out << "  total              " << s.total_seconds << " s\n";
   out << "validation on " << v.points << " held-out points\n";

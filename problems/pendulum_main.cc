@@ -17,6 +17,9 @@ int main(int argc, char** argv) {
   xtfc::driver::SetDefault("num_points", "2000");
   xtfc::driver::SetDefault("weight_scale", "1");
   xtfc::driver::SetDefault("bias_scale", "1");
+  // Undamped policy-iteration steps from the LQR start land far from the answer here (most of the
+  // domain saturates, so the LQR value is a poor start); the trust region's LM is the safer path.
+  xtfc::driver::SetDefault("policy_iterations", "0");
   xtfc::driver::Init(
       "Learns the optimal feedback controller of the torque-limited inverted pendulum (the "
       "paper's Problem 3) from the HJB equation with X-TFC and Ceres.\n"

@@ -102,6 +102,7 @@ std::string SolverSummary::BriefReport() const {
   out << "  refinement   " << refine_seconds << " s, " << iterations << " iterations, cost "
       << initial_cost << " -> " << final_cost << "\n";
   if (!ceres.message.empty()) out << "  ceres        " << ceres.message << "\n";
+  if (!refinement_note.empty()) out << "  note         " << refinement_note << "\n";
   out << "  total        " << total_seconds << " s";
   if (!success) out << "\n  FAILED: " << message;
   return out.str();
@@ -109,45 +110,42 @@ std::string SolverSummary::BriefReport() const {
 
 namespace internal {
 
-bool RegularizedLeastSquares(Eigen::MatrixXd a, const Eigen::VectorXd& b, double mu,
+bool RegularizedLeastSquares(Eigen::MatrixXd* stacked, const Eigen::VectorXd& b, double mu,
                              double floor, Eigen::VectorXd* x, std::string* error) {
-  const int rows = static_cast<int>(a.rows());
-  const int cols = static_cast<int>(a.cols());
+  const int cols = static_cast<int>(stacked->cols());
+  const int rows = static_cast<int>(stacked->rows()) - cols;
   CHECK_EQ(b.size(), rows);
+  auto a = stacked->topRows(rows);
   // Solve for y = S x with unit-norm columns, so that floor means the same for every problem.
   Eigen::VectorXd scale = a.colwise().norm().transpose();
   for (int j = 0; j < cols; ++j) {
     if (!(scale[j] > 0)) scale[j] = 1.0;
   }
-  // Stack the damping under a so that one QR solves the Tikhonov problem without forming the
-  // normal equations, whose condition number is the square of a's.
-  const bool damped = mu > 0 || floor > 0;
-  const int stacked_rows = damped ? rows + cols : rows;
-  if (stacked_rows < cols) {
+  a *= scale.cwiseInverse().asDiagonal();
+  // The damping rows under A: one QR solves the Tikhonov problem without forming the normal
+  // equations, whose condition number is the square of A's.
+  stacked->bottomRows(cols).setZero();
+  for (int j = 0; j < cols; ++j) {
+    (*stacked)(rows + j, j) = std::sqrt(mu / (scale[j] * scale[j]) + floor);
+  }
+  if (rows < cols && !(mu > 0 || floor > 0)) {
     *error = "least squares with fewer equations (" + std::to_string(rows) +
              ") than unknowns (" + std::to_string(cols) + ") needs a positive regularization";
     return false;
   }
-  Eigen::MatrixXd stacked = Eigen::MatrixXd::Zero(stacked_rows, cols);
-  stacked.topRows(rows) = a * scale.cwiseInverse().asDiagonal();
-  Eigen::VectorXd rhs = Eigen::VectorXd::Zero(stacked_rows);
+  Eigen::VectorXd rhs = Eigen::VectorXd::Zero(rows + cols);
   rhs.head(rows) = b;
-  if (damped) {
-    for (int j = 0; j < cols; ++j) {
-      stacked(rows + j, j) = std::sqrt(mu / (scale[j] * scale[j]) + floor);
-    }
-  }
-  a.resize(0, 0);
+  const int total = rows + cols;
   const int one = 1;
   int info = 0;
   int lwork = -1;
   double query = 0;
-  dgels_("N", &stacked_rows, &cols, &one, stacked.data(), &stacked_rows, rhs.data(),
-         &stacked_rows, &query, &lwork, &info);
+  dgels_("N", &total, &cols, &one, stacked->data(), &total, rhs.data(), &total, &query, &lwork,
+         &info);
   lwork = static_cast<int>(query);
   std::vector<double> work(std::max(1, lwork));
-  dgels_("N", &stacked_rows, &cols, &one, stacked.data(), &stacked_rows, rhs.data(),
-         &stacked_rows, work.data(), &lwork, &info);
+  dgels_("N", &total, &cols, &one, stacked->data(), &total, rhs.data(), &total, work.data(),
+         &lwork, &info);
   if (info != 0) {
     *error = info > 0 ? "least squares matrix is rank deficient; raise the regularization"
                       : "LAPACK dgels failed (info " + std::to_string(info) + ")";

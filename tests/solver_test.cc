@@ -37,7 +37,7 @@ TEST(Solve, DoubleIntegratorDefaults) {
   EXPECT_LE(out.validation.max_abs_value_error, kP1Value);
   EXPECT_LE(out.validation.max_abs_control_error, kP1Control);
   EXPECT_TRUE(out.stability.stabilising) << out.stability.message;
-  EXPECT_LT(out.summary.final_cost, 1e-3 * out.summary.initial_cost);
+  EXPECT_LT(out.summary.final_cost, 1e-3 * out.summary.warm_start_cost);
 }
 
 TEST(Solve, NonlinearDefaults) {
@@ -47,13 +47,15 @@ TEST(Solve, NonlinearDefaults) {
   EXPECT_TRUE(out.stability.stabilising) << out.stability.message;
 }
 
-// Every refinement method reaches the targets: LM with either Jacobian, and dogleg.
-TEST(Solve, AutoDiffJacobianAndDoglegReachTheTargets) {
-  for (int variant = 0; variant < 2; ++variant) {
+// Every refinement method reaches the targets on its own (no policy iteration): LM with either
+// Jacobian, and dogleg.
+TEST(Solve, EveryRefinementMethodReachesTheTargets) {
+  for (int variant = 0; variant < 3; ++variant) {
     SolverOptions options;
-    if (variant == 0) {
+    options.policy_iterations = 0;
+    if (variant == 1) {
       options.jacobian = JacobianType::kAutoDiff;
-    } else {
+    } else if (variant == 2) {
       options.ceres.trust_region_strategy_type = ceres::DOGLEG;
     }
     const Outcome p1 = SolveAndValidate(DoubleIntegrator(), options);
@@ -68,6 +70,7 @@ TEST(Solve, AutoDiffJacobianAndDoglegReachTheTargets) {
 // L-BFGS on the same residual blocks reaches at least the paper's accuracy (< 1e-3 and < 1e-4).
 TEST(Solve, LbfgsReachesThePapersAccuracy) {
   SolverOptions options;
+  options.policy_iterations = 0;
   options.ceres.minimizer_type = ceres::LINE_SEARCH;
   options.ceres.line_search_direction_type = ceres::LBFGS;
   options.ceres.max_num_iterations = 500;
@@ -82,6 +85,7 @@ TEST(Solve, LbfgsReachesThePapersAccuracy) {
 TEST(Solve, NonlinearFromEveryWarmStart) {
   for (WarmStart w : {WarmStart::kQuadratic, WarmStart::kNone}) {
     SolverOptions options;
+    options.policy_iterations = 0;
     options.warm_start = w;
     const Outcome out = SolveAndValidate(Nonlinear(), options);
     EXPECT_LE(out.validation.max_abs_value_error, kP2Value) << WarmStartToString(w);
@@ -97,6 +101,7 @@ TEST(Solve, FailureFromAZeroStartIsFlagged) {
   options.warm_start = WarmStart::kNone;
   const Outcome out = SolveAndValidate(DoubleIntegrator(), options);
   EXPECT_FALSE(out.stability.stabilising);
+  EXPECT_EQ(out.summary.policy_iterations, 0);  // no step from u = 0 lowered the cost
   EXPECT_FALSE(out.stability.message.empty());
   EXPECT_GT(out.validation.max_abs_value_error, 0.1);
 }
@@ -115,7 +120,7 @@ TEST(CheckStability, RejectsTheAntiStabilisingSolution) {
   ValueModel model(model_options, Eigen::Vector2d(1, 1));
   const PointMatrix points = SamplePoints(Sampling::kHalton, problem.domain.lower,
                                           problem.domain.upper, 400, 3);
-  Eigen::MatrixXd h(points.rows(), model.num_hidden());
+  Eigen::MatrixXd h(points.rows() + model.num_hidden(), model.num_hidden());
   Eigen::VectorXd target(points.rows());
   Eigen::VectorXd phi(model.num_hidden());
   for (int i = 0; i < points.rows(); ++i) {
@@ -126,7 +131,7 @@ TEST(CheckStability, RejectsTheAntiStabilisingSolution) {
   }
   Eigen::VectorXd beta;
   std::string error;
-  ASSERT_TRUE(internal::RegularizedLeastSquares(h, target, 0.0, 1e-20, &beta, &error)) << error;
+  ASSERT_TRUE(internal::RegularizedLeastSquares(&h, target, 0.0, 1e-20, &beta, &error)) << error;
   *model.mutable_beta() = beta;
   const ValidationReport v = Validate(problem, model, ValidationPoints(problem.domain.lower,
                                                                        problem.domain.upper, 1));
@@ -145,6 +150,7 @@ TEST(Solve, PolicyIterationStaysStabilising) {
   options.ceres.max_num_iterations = 0;
   const Outcome out = SolveAndValidate(DoubleIntegrator(), options);
   EXPECT_TRUE(out.stability.stabilising);
+  EXPECT_GE(out.summary.policy_iterations, 2);
   EXPECT_LT(out.summary.initial_cost, out.summary.warm_start_cost);
   EXPECT_LE(out.validation.max_abs_value_error, 1e-9);
 }
@@ -152,6 +158,7 @@ TEST(Solve, PolicyIterationStaysStabilising) {
 // The warm start alone: the LQR fit of Problem 1 is already V* up to the fit's error.
 TEST(WarmStartFit, LqrTargetIsTheValueForALinearProblem) {
   SolverOptions options;
+  options.policy_iterations = 0;
   options.ceres.max_num_iterations = 0;
   const Outcome out = SolveAndValidate(DoubleIntegrator(), options);
   EXPECT_LT(out.summary.warm_start_fit_rms, 1e-6);

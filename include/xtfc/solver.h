@@ -70,8 +70,10 @@ struct SolverOptions {
   WarmStart warm_start = WarmStart::kLqr;
   double warm_start_regularization = 1e-12;
 
-  // Step 1b: policy-iteration steps before the refinement (0 = none).
-  int policy_iterations = 0;
+  // Step 1b: policy-iteration steps before the refinement (0 = none). Each is one dense QR
+  // solve (LAPACK), much cheaper than a Ceres iteration on large problems, and from the LQR
+  // start three reach the refinement's accuracy; the refinement then only confirms it.
+  int policy_iterations = 3;
 
   // Step 2. lambda of the paper's loss (eq. 20).
   double regularization = 0;
@@ -91,12 +93,13 @@ struct IterationRecord {
 
 struct SolverSummary {
   bool success = false;
-  std::string message;  // why it failed, when it did
+  std::string message;          // why it failed, when it did
+  std::string refinement_note;  // set when Ceres could not improve on its start (see Refine)
 
   int num_points = 0;
   int num_hidden = 0;
-  int policy_iterations = 0;
-  int iterations = 0;  // Ceres iterations of Step 2 (0 when it was skipped)
+  int policy_iterations = 0;  // accepted policy-iteration steps
+  int iterations = 0;         // Ceres iterations of Step 2 (0 when it was skipped)
   double warm_start_seconds = 0;
   double policy_iteration_seconds = 0;
   double refine_seconds = 0;
@@ -127,11 +130,12 @@ class Stopwatch {
   std::chrono::steady_clock::time_point start_;
 };
 
-// min ||a x - b||^2 + mu ||x||^2 + floor ||S x||^2 by Householder QR of the stacked system
-// (LAPACK dgels), where S scales a's columns to unit norm: floor is a damping relative to the
-// columns' size, as Ceres' Jacobi scaling makes its LM diagonal. a is taken by value because
-// LAPACK overwrites it. Returns false with a reason if LAPACK fails.
-bool RegularizedLeastSquares(Eigen::MatrixXd a, const Eigen::VectorXd& b, double mu,
+// min ||A x - b||^2 + mu ||x||^2 + floor ||S x||^2 by Householder QR of the stacked system
+// [A; D] (LAPACK dgels), where S scales A's columns to unit norm: floor is a damping relative to
+// the columns' size, as Ceres' Jacobi scaling makes its LM diagonal. *stacked is
+// (rows + cols) x cols with A in its first rows, so the caller fills it in place and no copy of
+// the large matrix is made; it is overwritten. Returns false with a reason if LAPACK fails.
+bool RegularizedLeastSquares(Eigen::MatrixXd* stacked, const Eigen::VectorXd& b, double mu,
                              double floor, Eigen::VectorXd* x, std::string* error);
 
 // Half widths of the domain: the inputs' scale for the weight draw.
@@ -190,7 +194,7 @@ bool WarmStartFit(const Problem& problem, WarmStart warm_start, double regulariz
     target_matrix = lqr.p;
   }
   const int num_points = static_cast<int>(points.rows());
-  Eigen::MatrixXd h(num_points, num_hidden);
+  Eigen::MatrixXd h(num_points + num_hidden, num_hidden);  // the features, then workspace
   Eigen::VectorXd target(num_points);
   Eigen::VectorXd phi(num_hidden);
   for (int i = 0; i < num_points; ++i) {
@@ -200,7 +204,7 @@ bool WarmStartFit(const Problem& problem, WarmStart warm_start, double regulariz
     target[i] = x.dot(target_matrix * x);
   }
   Eigen::VectorXd beta;
-  if (!internal::RegularizedLeastSquares(h, target, 0.0, regularization, &beta, error)) {
+  if (!internal::RegularizedLeastSquares(&h, target, 0.0, regularization, &beta, error)) {
     return false;
   }
   *model->mutable_beta() = beta;
@@ -222,7 +226,7 @@ bool PolicyIterationStep(const CollocationSet<n, m>& set, const ControlLaw<m>& l
                          double floor, ValueModel* model, std::string* error) {
   const int num_points = set.num_points();
   const int num_hidden = model->num_hidden();
-  Eigen::MatrixXd jacobian(num_points, num_hidden);
+  Eigen::MatrixXd jacobian(num_points + num_hidden, num_hidden);  // then workspace
   Eigen::VectorXd rhs(num_points);
   Eigen::VectorXd row(num_hidden);
   for (int i = 0; i < num_points; ++i) {
@@ -239,7 +243,7 @@ bool PolicyIterationStep(const CollocationSet<n, m>& set, const ControlLaw<m>& l
     rhs[i] = -(res - row.dot(model->beta()));
   }
   Eigen::VectorXd beta;
-  if (!internal::RegularizedLeastSquares(jacobian, rhs, lambda, floor, &beta, error)) {
+  if (!internal::RegularizedLeastSquares(&jacobian, rhs, lambda, floor, &beta, error)) {
     return false;
   }
   *model->mutable_beta() = beta;
@@ -268,8 +272,18 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
   ceres_options.callbacks.push_back(&recorder);
   ceres::Solve(ceres_options, &problem, &summary->ceres);
   if (!summary->ceres.IsSolutionUsable()) {
-    summary->message = "ceres: " + summary->ceres.message;
-    return false;
+    // Near the Gauss-Newton fixed point (policy iteration often leaves it there) the LM steps
+    // can all come out "invalid" (a model cost change of zero up to rounding), and Ceres then
+    // reports FAILURE although the parameters hold its last accepted, best point. Keep that
+    // point when it is finite and no worse than the start, and say so; otherwise fail.
+    const double final_cost = summary->ceres.final_cost;
+    if (!model->beta().allFinite() || !std::isfinite(final_cost) ||
+        !(final_cost <= summary->ceres.initial_cost)) {
+      summary->message = "ceres: " + summary->ceres.message;
+      return false;
+    }
+    summary->refinement_note = "ceres stopped early (" + summary->ceres.message +
+                               "); kept its last accepted point";
   }
   summary->final_cost = summary->ceres.final_cost;
   summary->iterations = std::max(0, static_cast<int>(summary->ceres.iterations.size()) - 1);
@@ -310,13 +324,22 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
 
   const internal::Stopwatch policy_iteration;
   // The same relative damping floor as the LM diagonal: policy-iteration steps are undamped
-  // Gauss-Newton steps for a fixed policy.
-  summary->policy_iterations = options.policy_iterations;
+  // Gauss-Newton steps for a fixed policy. With no trust region to reject a bad one, a step is
+  // kept only if it lowers the cost; the first that does not ends Step 1b.
+  double cost = summary->warm_start_cost;
   for (int k = 0; k < options.policy_iterations; ++k) {
+    const Eigen::VectorXd previous = model->beta();
     if (!PolicyIterationStep(set, law, options.regularization, options.ceres.min_lm_diagonal,
                              model, &summary->message)) {
       return false;
     }
+    const double next = internal::HjbCost(set, *model, law, options.regularization);
+    if (!(next < cost)) {
+      *model->mutable_beta() = previous;
+      break;
+    }
+    cost = next;
+    ++summary->policy_iterations;
   }
   summary->policy_iteration_seconds = policy_iteration.Seconds();
   summary->initial_cost = internal::HjbCost(set, *model, law, options.regularization);
