@@ -76,6 +76,8 @@ if(XTFC_BUILD_DRIVERS)
   add_executable(xtfc_eval problems/eval_main.cc)
   target_link_libraries(xtfc_eval PRIVATE xtfc_driver)
   install(TARGETS xtfc_eval RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+  add_executable(xtfc_bench tools/bench_main.cc)
+  target_link_libraries(xtfc_bench PRIVATE xtfc_driver)
 endif()
 
 if(XTFC_BUILD_TESTS)

@@ -46,6 +46,9 @@ DEFINE_double(warm_start_regularization, kDefaults.warm_start_regularization, "T
 DEFINE_int32(policy_iterations, kDefaults.policy_iterations, "Policy-iteration steps (linear solves) before Ceres.");
 // Step 2.
 DEFINE_double(regularization, kDefaults.regularization, "lambda of the paper's loss: lambda ||beta||^2.");
+DEFINE_double(residual_tolerance, kDefaults.residual_tolerance,
+              "Stop the refinement once the RMS HJB residual is at most this times the RMS of "
+              "r(x) over the points (0: off).");
 DEFINE_string(jacobian, xtfc::JacobianTypeToString(kDefaults.jacobian), "Residual Jacobian: structured (envelope theorem) or "
                                       "autodiff (DynamicAutoDiffCostFunction).");
 DEFINE_string(minimizer, "trust_region", "Ceres minimizer: trust_region or line_search.");
@@ -448,6 +451,7 @@ bool OptionsFromFlags(SolverOptions* options, std::string* error) {
   options->warm_start_regularization = FLAGS_warm_start_regularization;
   options->policy_iterations = FLAGS_policy_iterations;
   options->regularization = FLAGS_regularization;
+  options->residual_tolerance = FLAGS_residual_tolerance;
   if (!StringToJacobianType(FLAGS_jacobian, &options->jacobian)) {
     *error = BadChoice("jacobian", FLAGS_jacobian, "structured, autodiff");
     return false;

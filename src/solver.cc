@@ -65,6 +65,7 @@ bool SolverOptions::IsValid(std::string* error) const {
   }
   if (!CheckTolerance("regularization", regularization, error) ||
       !CheckTolerance("warm_start_regularization", warm_start_regularization, error) ||
+      !CheckTolerance("residual_tolerance", residual_tolerance, error) ||
       !CheckTolerance("function_tolerance", ceres.function_tolerance, error) ||
       !CheckTolerance("gradient_tolerance", ceres.gradient_tolerance, error) ||
       !CheckTolerance("parameter_tolerance", ceres.parameter_tolerance, error)) {
@@ -111,7 +112,8 @@ std::string SolverSummary::BriefReport() const {
 namespace internal {
 
 bool RegularizedLeastSquares(Eigen::MatrixXd* stacked, const Eigen::VectorXd& b, double mu,
-                             double floor, Eigen::VectorXd* x, std::string* error) {
+                             double floor, Eigen::VectorXd* x, std::string* error,
+                             double* residual_norm) {
   const int cols = static_cast<int>(stacked->cols());
   const int rows = static_cast<int>(stacked->rows()) - cols;
   CHECK_EQ(b.size(), rows);
@@ -152,6 +154,7 @@ bool RegularizedLeastSquares(Eigen::MatrixXd* stacked, const Eigen::VectorXd& b,
     return false;
   }
   *x = rhs.head(cols).cwiseQuotient(scale);
+  if (residual_norm != nullptr) *residual_norm = rhs.tail(rows).norm();
   if (!x->allFinite()) {
     *error = "least squares solution is not finite; raise the regularization";
     return false;

@@ -77,6 +77,11 @@ struct SolverOptions {
 
   // Step 2. lambda of the paper's loss (eq. 20).
   double regularization = 0;
+  // Stop the refinement (successfully) once the RMS HJB residual over the collocation points is
+  // at most residual_tolerance times the RMS of r(x) there: the residual's natural scale. Ceres'
+  // relative function_tolerance never fires at the rounding-noise floor, where the cost keeps
+  // falling by a few per cent per iteration; 1e-12 is just above that floor. 0 disables it.
+  double residual_tolerance = 1e-12;
   JacobianType jacobian = JacobianType::kStructured;
   ceres::Solver::Options ceres;
   // Refinement is skipped when ceres.max_num_iterations is 0.
@@ -135,11 +140,27 @@ class Stopwatch {
 // the columns' size, as Ceres' Jacobi scaling makes its LM diagonal. *stacked is
 // (rows + cols) x cols with A in its first rows, so the caller fills it in place and no copy of
 // the large matrix is made; it is overwritten. Returns false with a reason if LAPACK fails.
+// If residual_norm is given it gets ||[A; D] x - [b; 0]||, which dgels leaves in the right-hand
+// side's tail: the fit's misfit (plus the small damping term) without re-evaluating A.
 bool RegularizedLeastSquares(Eigen::MatrixXd* stacked, const Eigen::VectorXd& b, double mu,
-                             double floor, Eigen::VectorXd* x, std::string* error);
+                             double floor, Eigen::VectorXd* x, std::string* error,
+                             double* residual_norm = nullptr);
 
 // Half widths of the domain: the inputs' scale for the weight draw.
 Eigen::VectorXd InputScale(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper);
+
+// Ends the minimisation once cost <= threshold (an absolute cost, 1/2 mean res^2).
+class CostThreshold : public ceres::IterationCallback {
+ public:
+  explicit CostThreshold(double threshold) : threshold_(threshold) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& summary) override {
+    return summary.cost <= threshold_ ? ceres::SOLVER_TERMINATE_SUCCESSFULLY
+                                      : ceres::SOLVER_CONTINUE;
+  }
+
+ private:
+  double threshold_;
+};
 
 class HistoryRecorder : public ceres::IterationCallback {
  public:
@@ -153,6 +174,16 @@ class HistoryRecorder : public ceres::IterationCallback {
  private:
   std::vector<IterationRecord>* history_;
 };
+
+// The cost below which the refinement stops: rms(res) <= tol rms(r)  <=>
+// 1/2 mean(res^2) <= 1/2 tol^2 mean(r^2) (see SolverOptions::residual_tolerance).
+template <int n, int m>
+double CostThresholdFor(const CollocationSet<n, m>& set, double residual_tolerance) {
+  double mean_r2 = 0;
+  for (int i = 0; i < set.num_points(); ++i) mean_r2 += set.state_cost(i) * set.state_cost(i);
+  mean_r2 /= std::max(1, set.num_points());
+  return 0.5 * residual_tolerance * residual_tolerance * mean_r2;
+}
 
 // 1/2 [(1/M) sum res^2 + lambda ||beta||^2] at the model's beta.
 template <int n, int m>
@@ -171,7 +202,8 @@ double HjbCost(const CollocationSet<n, m>& set, const ValueModel& model,
 
 }  // namespace internal
 
-// Step 1 on given points. Sets *model's beta; model's w and b are kept.
+// Step 1 on given points. Sets *model's beta; model's w and b are kept. fit_rms gets the RMS
+// misfit of the fit (including the tiny damping term).
 template <typename Problem>
 bool WarmStartFit(const Problem& problem, WarmStart warm_start, double regularization,
                   const PointMatrix& points, ValueModel* model, double* fit_rms,
@@ -204,16 +236,13 @@ bool WarmStartFit(const Problem& problem, WarmStart warm_start, double regulariz
     target[i] = x.dot(target_matrix * x);
   }
   Eigen::VectorXd beta;
-  if (!internal::RegularizedLeastSquares(&h, target, 0.0, regularization, &beta, error)) {
+  double misfit = 0;
+  if (!internal::RegularizedLeastSquares(&h, target, 0.0, regularization, &beta, error,
+                                         &misfit)) {
     return false;
   }
   *model->mutable_beta() = beta;
-  Eigen::VectorXd fit(num_points);
-  for (int i = 0; i < num_points; ++i) {
-    model->Features(points.row(i).data(), phi.data());
-    fit[i] = phi.dot(beta) - target[i];
-  }
-  *fit_rms = std::sqrt(fit.squaredNorm() / num_points);
+  *fit_rms = misfit / std::sqrt(static_cast<double>(num_points));
   return true;
 }
 
@@ -270,6 +299,8 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
   ceres::Solver::Options ceres_options = options.ceres;
   internal::HistoryRecorder recorder(&summary->history);
   ceres_options.callbacks.push_back(&recorder);
+  internal::CostThreshold threshold(internal::CostThresholdFor(set, options.residual_tolerance));
+  if (options.residual_tolerance > 0) ceres_options.callbacks.push_back(&threshold);
   ceres::Solve(ceres_options, &problem, &summary->ceres);
   if (!summary->ceres.IsSolutionUsable()) {
     // Near the Gauss-Newton fixed point (policy iteration often leaves it there) the LM steps
@@ -327,7 +358,8 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
   // Gauss-Newton steps for a fixed policy. With no trust region to reject a bad one, a step is
   // kept only if it lowers the cost; the first that does not ends Step 1b.
   double cost = summary->warm_start_cost;
-  for (int k = 0; k < options.policy_iterations; ++k) {
+  const double converged = internal::CostThresholdFor(set, options.residual_tolerance);
+  for (int k = 0; k < options.policy_iterations && !(cost <= converged); ++k) {
     const Eigen::VectorXd previous = model->beta();
     if (!PolicyIterationStep(set, law, options.regularization, options.ceres.min_lm_diagonal,
                              model, &summary->message)) {

@@ -1,0 +1,347 @@
+// xtfc_bench: compares Ceres solver settings (and xtfc's) on one problem at given sizes.
+//
+//   xtfc_bench --problem=detumbling --num_hidden=400,1000 --num_points=25000 \
+//       --settings="; linear_solver=dense_normal_cholesky dense_linear_algebra_library=lapack" \
+//       --repetitions=3 --csv=bench.csv
+//
+// A setting is a space-separated list of driver flags (name=value, the drivers' names and
+// values), settings are separated by ';', and the empty setting is the drivers' defaults: a row
+// of the table pastes back into a driver's command line. Every run is a fresh child process
+// (fork), so its peak resident memory is its own. For each size the tool also times the dense
+// algebra of one Gauss-Newton step on this machine, J^T J by BLAS dsyrk plus its Cholesky
+// (dpotrf), and prints each setting's seconds per iteration as a multiple of it. It prints
+// figures and never asserts.
+
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <iomanip>
+#include <iostream>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "gflags/gflags.h"
+#include "problems/driver.h"
+#include "problems/problem_flags.h"
+
+DEFINE_string(problem, "detumbling", "double_integrator, nonlinear, pendulum or detumbling.");
+DEFINE_string(settings, "", "Settings to compare, ';'-separated; each a space-separated list "
+                            "of driver flags name=value (empty: the defaults).");
+DEFINE_int32(repetitions, 3, "Runs per size and setting (median and min-max are reported).");
+DEFINE_string(csv, "", "Also write the table as CSV here.");
+
+extern "C" {
+void dsyrk_(const char* uplo, const char* trans, const int* n, const int* k, const double* alpha,
+            const double* a, const int* lda, const double* beta, double* c, const int* ldc);
+void dpotrf_(const char* uplo, const int* n, double* a, const int* lda, int* info);
+}
+
+namespace xtfc::driver {
+namespace {
+
+struct Measurement {
+  bool ok = false;
+  std::string error;
+  int iterations = 0;
+  double warm = 0, refine = 0, total = 0, final_cost = 0, accuracy = 0;
+  bool relative_value_error = false;  // accuracy is max |V - V*| / max |V*|, else max |res|
+  double peak_mb = 0;
+};
+
+std::vector<std::string> Split(const std::string& text, char separator) {
+  std::vector<std::string> parts;
+  std::stringstream in(text);
+  std::string part;
+  while (std::getline(in, part, separator)) parts.push_back(part);
+  if (!text.empty() && text.back() == separator) parts.push_back("");
+  if (text.empty()) parts.push_back("");
+  return parts;
+}
+
+std::string Trim(const std::string& s) {
+  const size_t a = s.find_first_not_of(" \t");
+  if (a == std::string::npos) return "";
+  return s.substr(a, s.find_last_not_of(" \t") - a + 1);
+}
+
+// Applies "name=value name=value" to the flags; false with a reason.
+bool ApplySetting(const std::string& setting, std::string* error) {
+  for (const std::string& raw : Split(setting, ' ')) {
+    std::string item = Trim(raw);
+    if (item.empty()) continue;
+    if (item.rfind("--", 0) == 0) item = item.substr(2);
+    const size_t eq = item.find('=');
+    if (eq == std::string::npos) {
+      *error = "--settings: '" + item + "' is not name=value";
+      return false;
+    }
+    const std::string name = item.substr(0, eq), value = item.substr(eq + 1);
+    if (gflags::SetCommandLineOption(name.c_str(), value.c_str()).empty()) {
+      *error = "--settings: unknown flag or bad value in '" + item + "'";
+      return false;
+    }
+  }
+  return true;
+}
+
+template <typename Problem>
+Measurement Measure() {
+  Measurement m;
+  Problem problem;
+  SolverOptions options;
+  if (!BuildProblem(&problem, &m.error) || !OptionsFromFlags(&options, &m.error)) return m;
+  ValueModel model;
+  SolverSummary summary;
+  if (!Solve(problem, options, &model, &summary)) {
+    m.error = summary.message;
+    return m;
+  }
+  const PointMatrix points =
+      ValidationPoints(problem.domain.lower, problem.domain.upper, options.model.seed);
+  const ValidationReport v = Validate(problem, model, points);
+  m.ok = true;
+  m.iterations = summary.iterations;
+  m.warm = summary.warm_start_seconds + summary.policy_iteration_seconds;
+  m.refine = summary.refine_seconds;
+  m.total = summary.total_seconds;
+  m.final_cost = summary.final_cost;
+  m.relative_value_error = v.has_exact_value;
+  m.accuracy = v.has_exact_value ? v.max_abs_value_error / v.max_abs_exact_value
+                                 : v.max_abs_residual;
+  return m;
+}
+
+Measurement MeasureProblem() {
+  if (FLAGS_problem == "double_integrator") return Measure<DoubleIntegrator>();
+  if (FLAGS_problem == "nonlinear") return Measure<Nonlinear>();
+  if (FLAGS_problem == "pendulum") return Measure<Pendulum>();
+  return Measure<Detumbling>();
+}
+
+// One run in a child process; the result comes back through a pipe.
+Measurement RunChild(const std::string& setting, int num_hidden, int num_points) {
+  int fds[2];
+  Measurement m;
+  if (pipe(fds) != 0) {
+    m.error = "pipe failed";
+    return m;
+  }
+  std::cout.flush();
+  const pid_t pid = fork();
+  if (pid == 0) {
+    close(fds[0]);
+    FLAGS_minloglevel = 3;  // Ceres' warnings would interleave with the table; errors come back
+    Measurement r;
+    gflags::SetCommandLineOption("num_hidden", std::to_string(num_hidden).c_str());
+    gflags::SetCommandLineOption("num_points", std::to_string(num_points).c_str());
+    if (ApplySetting(setting, &r.error)) r = MeasureProblem();
+    std::ostringstream out;
+    out << std::setprecision(17) << r.ok << " " << r.iterations << " " << r.warm << " "
+        << r.refine << " " << r.total << " " << r.final_cost << " " << r.accuracy << " "
+        << r.relative_value_error << " " << r.error;
+    const std::string text = out.str();
+    if (write(fds[1], text.data(), text.size()) < 0) _exit(2);
+    close(fds[1]);
+    _exit(0);
+  }
+  close(fds[1]);
+  std::string text;
+  char buffer[4096];
+  ssize_t got;
+  while ((got = read(fds[0], buffer, sizeof(buffer))) > 0) text.append(buffer, got);
+  close(fds[0]);
+  int status = 0;
+  struct rusage usage;
+  wait4(pid, &status, 0, &usage);
+  std::istringstream in(text);
+  in >> m.ok >> m.iterations >> m.warm >> m.refine >> m.total >> m.final_cost >> m.accuracy >>
+      m.relative_value_error;
+  std::getline(in, m.error);
+  m.error = Trim(m.error);
+  if (!in && text.empty()) m.error = "the run crashed (status " + std::to_string(status) + ")";
+  m.peak_mb = usage.ru_maxrss / 1024.0;  // kilobytes on Linux
+  return m;
+}
+
+// Seconds of J^T J (dsyrk, M x N) plus its Cholesky (dpotrf), median of three.
+double GaussNewtonAlgebraSeconds(int rows, int cols) {
+  std::vector<double> j(static_cast<size_t>(rows) * cols), c(static_cast<size_t>(cols) * cols);
+  std::mt19937_64 engine(1);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (double& v : j) v = u(engine);
+  std::vector<double> times;
+  for (int r = 0; r < 3; ++r) {
+    const auto start = std::chrono::steady_clock::now();
+    const double one = 1, zero = 0;
+    dsyrk_("L", "T", &cols, &rows, &one, j.data(), &rows, &zero, c.data(), &cols);
+    for (int k = 0; k < cols; ++k) c[static_cast<size_t>(k) * cols + k] += rows;  // SPD
+    int info = 0;
+    dpotrf_("L", &cols, c.data(), &cols, &info);
+    times.push_back(
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  }
+  std::sort(times.begin(), times.end());
+  return times[1];
+}
+
+double Median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0 : v[v.size() / 2];
+}
+
+// Comma-separated positive integers taken out of argv before gflags sees it (the drivers'
+// --num_hidden and --num_points are single integers; here they are lists).
+bool TakeList(const char* name, int* argc, char** argv, std::vector<int>* values,
+              std::string* error) {
+  const std::string prefix = std::string("--") + name + "=";
+  for (int i = 1; i < *argc; ++i) {
+    if (std::string(argv[i]).rfind(prefix, 0) != 0) continue;
+    values->clear();
+    for (const std::string& item : Split(std::string(argv[i]).substr(prefix.size()), ',')) {
+      char* end = nullptr;
+      const long v = std::strtol(item.c_str(), &end, 10);
+      if (item.empty() || *end != '\0' || v <= 0 || v > 100000000) {
+        *error = prefix.substr(0, prefix.size() - 1) + ": '" + item +
+                 "' is not a positive integer";
+        return false;
+      }
+      values->push_back(static_cast<int>(v));
+    }
+    for (int k = i; k + 1 < *argc; ++k) argv[k] = argv[k + 1];
+    --*argc;
+    --i;
+  }
+  return true;
+}
+
+std::string Lower(std::string s) {
+  for (char& ch : s) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+  return s;
+}
+
+std::string Describe(const std::string& setting) {
+  return Trim(setting).empty() ? "(defaults)" : Trim(setting);
+}
+
+int Main(const std::vector<int>& sizes_hidden, const std::vector<int>& sizes_points) {
+  const std::string problems[] = {"double_integrator", "nonlinear", "pendulum", "detumbling"};
+  if (std::find(std::begin(problems), std::end(problems), FLAGS_problem) == std::end(problems)) {
+    return Fail("--problem: unknown value '" + FLAGS_problem +
+                "' (choices: double_integrator, nonlinear, pendulum, detumbling)");
+  }
+  if (FLAGS_repetitions < 1) return Fail("--repetitions: must be at least 1");
+  const std::vector<std::string> settings = Split(FLAGS_settings, ';');
+  // Check every setting up front and resolve it to options for the CSV's columns; FlagSaver
+  // restores the flags afterwards.
+  std::vector<SolverOptions> resolved;
+  for (const std::string& setting : settings) {
+    gflags::FlagSaver saver;
+    std::string error;
+    SolverOptions options;
+    if (!ApplySetting(setting, &error)) return Fail(error);
+    if (!OptionsFromFlags(&options, &error)) return Fail("--settings '" + Trim(setting) + "': " + error);
+    resolved.push_back(options);
+  }
+  std::ostringstream csv;
+  csv << "problem,num_hidden,num_points,setting,minimizer,strategy_or_direction,linear_solver,"
+         "dense_linear_algebra_library,jacobian,num_threads,iterations,warm_start_s,refine_s,"
+         "total_s,total_min_s,total_max_s,s_per_iteration,x_gauss_newton_algebra,final_cost,"
+         "accuracy,accuracy_kind,peak_rss_mb\n";
+  for (int num_hidden : sizes_hidden) {
+    for (int num_points : sizes_points) {
+      const double algebra = GaussNewtonAlgebraSeconds(num_points, num_hidden);
+      std::cout << "\n### " << FLAGS_problem << ", " << num_hidden << " neurons x " << num_points
+                << " points\n\nDense algebra of one Gauss-Newton step on this machine (dsyrk "
+                   "J^T J + dpotrf): "
+                << std::setprecision(3) << algebra << " s\n\n"
+                << "| setting | iterations | warm start + PI s | refine s | total s (min-max) | "
+                   "s/iteration | x GN algebra | final cost | accuracy | peak RSS MB |\n"
+                << "|---|---|---|---|---|---|---|---|---|---|\n";
+      for (size_t index = 0; index < settings.size(); ++index) {
+        const std::string& setting = settings[index];
+        const ceres::Solver::Options& c = resolved[index].ceres;
+        std::vector<Measurement> runs;
+        for (int r = 0; r < FLAGS_repetitions; ++r) runs.push_back(RunChild(setting, num_hidden, num_points));
+        if (!runs[0].ok) {
+          std::cout << "| `" << Describe(setting) << "` | failed: " << runs[0].error
+                    << " | | | | | | | | |\n";
+          continue;
+        }
+        std::vector<double> warm, refine, total, peak;
+        for (const auto& m : runs) {
+          warm.push_back(m.warm);
+          refine.push_back(m.refine);
+          total.push_back(m.total);
+          peak.push_back(m.peak_mb);
+        }
+        const Measurement& m = runs[0];
+        const double per_iteration = m.iterations > 0 ? Median(refine) / m.iterations : 0;
+        const double lo = *std::min_element(total.begin(), total.end());
+        const double hi = *std::max_element(total.begin(), total.end());
+        std::cout << std::setprecision(3) << "| `" << Describe(setting) << "` | " << m.iterations
+                  << " | " << Median(warm) << " | " << Median(refine) << " | " << Median(total)
+                  << " (" << lo << "-" << hi << ") | " << per_iteration << " | "
+                  << per_iteration / algebra << " | " << m.final_cost << " | " << m.accuracy
+                  << (m.relative_value_error ? " (rel. V error)" : " (max residual)") << " | "
+                  << std::setprecision(4) << *std::max_element(peak.begin(), peak.end())
+                  << " |\n";
+        std::cout.flush();
+        // The CSV names the setting's resolved options in Ceres' vocabulary.
+        const bool trust_region = c.minimizer_type == ceres::TRUST_REGION;
+        csv << FLAGS_problem << "," << num_hidden << "," << num_points << ",\"" << Describe(setting)
+            << "\"," << std::setprecision(6) << Lower(ceres::MinimizerTypeToString(c.minimizer_type))
+            << ","
+            << Lower(trust_region
+                         ? ceres::TrustRegionStrategyTypeToString(c.trust_region_strategy_type)
+                         : ceres::LineSearchDirectionTypeToString(c.line_search_direction_type))
+            << "," << Lower(ceres::LinearSolverTypeToString(c.linear_solver_type)) << ","
+            << Lower(ceres::DenseLinearAlgebraLibraryTypeToString(
+                   c.dense_linear_algebra_library_type))
+            << "," << JacobianTypeToString(resolved[index].jacobian) << "," << c.num_threads << ",";
+        csv << m.iterations << "," << Median(warm) << "," << Median(refine) << ","
+            << Median(total) << "," << lo << "," << hi << "," << per_iteration << ","
+            << per_iteration / algebra << "," << m.final_cost << "," << m.accuracy << ","
+            << (m.relative_value_error ? "relative_value_error" : "max_residual") << ","
+            << *std::max_element(peak.begin(), peak.end()) << "\n";
+      }
+    }
+  }
+  if (!FLAGS_csv.empty()) {
+    const std::string temporary = FLAGS_csv + ".tmp";
+    std::ofstream out(temporary, std::ios::trunc);
+    out << csv.str();
+    out.close();
+    if (!out || std::rename(temporary.c_str(), FLAGS_csv.c_str()) != 0) {
+      std::remove(temporary.c_str());
+      return Fail("--csv: cannot write " + FLAGS_csv);
+    }
+    std::cout << "\nwrote " << FLAGS_csv << "\n";
+  }
+  return kSuccess;
+}
+
+}  // namespace
+}  // namespace xtfc::driver
+
+int main(int argc, char** argv) {
+  std::vector<int> hidden = {1000}, points = {25000};
+  std::string error;
+  if (!xtfc::driver::TakeList("num_hidden", &argc, argv, &hidden, &error) ||
+      !xtfc::driver::TakeList("num_points", &argc, argv, &points, &error)) {
+    std::cerr << "error: " << error << "\n";
+    return 1;
+  }
+  xtfc::driver::Init(
+      "Compares solver settings on one xtfc problem at given sizes.\nUsage: xtfc_bench "
+      "--problem=NAME --num_hidden=N1,N2 --num_points=M1,M2 --settings='a=b c=d; e=f'",
+      &argc, &argv);
+  return xtfc::driver::Main(hidden, points);
+}
