@@ -326,6 +326,10 @@ void Init(const char* usage, int* argc, char*** argv) {
   FLAGS_logtostderr = true;
 }
 
+bool WriteFileAtomically(const std::string& path, const std::string& text, std::string* error) {
+  return WriteAll({{path, text}}, error);
+}
+
 int Fail(const std::string& message) {
   std::cerr << "error: " << message << "\n";
   return kBadInput;

@@ -32,6 +32,9 @@ void Init(const char* usage, int* argc, char*** argv);
 // Prints "error: <message>" on stderr and returns kBadInput.
 int Fail(const std::string& message);
 
+// Writes text to path through a temporary file renamed into place: a failure leaves no file.
+bool WriteFileAtomically(const std::string& path, const std::string& text, std::string* error);
+
 // Comma-separated doubles; false with a reason on malformed input.
 bool ParseList(const std::string& text, std::vector<double>* values, std::string* error);
 

@@ -133,14 +133,7 @@ int Evaluate(const SavedModel& saved) {
     std::cout << out.str();
     return kSuccess;
   }
-  const std::string temporary = FLAGS_out + ".tmp";
-  std::ofstream file(temporary, std::ios::trunc);
-  file << out.str();
-  file.close();
-  if (!file || std::rename(temporary.c_str(), FLAGS_out.c_str()) != 0) {
-    std::remove(temporary.c_str());
-    return Fail("--out: cannot write " + FLAGS_out);
-  }
+  if (!WriteFileAtomically(FLAGS_out, out.str(), &error)) return Fail("--out: " + error);
   return kSuccess;
 }
 

@@ -315,14 +315,8 @@ int Main(const std::vector<int>& sizes_hidden, const std::vector<int>& sizes_poi
     }
   }
   if (!FLAGS_csv.empty()) {
-    const std::string temporary = FLAGS_csv + ".tmp";
-    std::ofstream out(temporary, std::ios::trunc);
-    out << csv.str();
-    out.close();
-    if (!out || std::rename(temporary.c_str(), FLAGS_csv.c_str()) != 0) {
-      std::remove(temporary.c_str());
-      return Fail("--csv: cannot write " + FLAGS_csv);
-    }
+    std::string error;
+    if (!WriteFileAtomically(FLAGS_csv, csv.str(), &error)) return Fail("--csv: " + error);
     std::cout << "\nwrote " << FLAGS_csv << "\n";
   }
   return kSuccess;
