@@ -7,12 +7,7 @@
 #include "problems/problem_flags.h"
 
 int main(int argc, char** argv) {
-  // Body rates decay with time constant ~J / k ~ 20 s: 200 s brings |x| from 1.7 below 1e-3.
-  xtfc::driver::SetDefault("horizon", "200");
-  // 3-D needs more neurons and points than the 2-D problems: 300 x 2000 reaches
-  // max |V - V*| / max |V*| ~ 2e-8 in under a second (100 neurons stall near 1e-5).
-  xtfc::driver::SetDefault("num_hidden", "300");
-  xtfc::driver::SetDefault("num_points", "2000");
+  xtfc::driver::SetDriverDefaults("detumbling");
   xtfc::driver::Init(
       "Learns the optimal detumbling controller of a rigid spacecraft (the paper's Problem 4) "
       "from the HJB equation with X-TFC and Ceres.\nUsage: xtfc_detumbling [flags]",

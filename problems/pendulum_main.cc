@@ -7,19 +7,7 @@
 #include "problems/problem_flags.h"
 
 int main(int argc, char** argv) {
-  // The paper's figure: the value contour with Monte Carlo phase trajectories.
-  xtfc::driver::SetDefault("mc_trajectories", "200");
-  // The smooth tanh limit: with the clipped one the Hamiltonian has kinks that random smooth
-  // features fit badly (HJB residual rms ~0.1 against ~0.004, and some Monte Carlo starts fail).
-  // These sizes and scales came out best in a sweep (README).
-  xtfc::driver::SetDefault("control_limit", "tanh");
-  xtfc::driver::SetDefault("num_hidden", "200");
-  xtfc::driver::SetDefault("num_points", "2000");
-  xtfc::driver::SetDefault("weight_scale", "1");
-  xtfc::driver::SetDefault("bias_scale", "1");
-  // Undamped policy-iteration steps from the LQR start land far from the answer here (most of the
-  // domain saturates, so the LQR value is a poor start); the trust region's LM is the safer path.
-  xtfc::driver::SetDefault("policy_iterations", "0");
+  xtfc::driver::SetDriverDefaults("pendulum");
   xtfc::driver::Init(
       "Learns the optimal feedback controller of the torque-limited inverted pendulum (the "
       "paper's Problem 3) from the HJB equation with X-TFC and Ceres.\n"

@@ -57,6 +57,31 @@ bool PositiveList(const char* flag, const std::string& text, int size, std::vect
 
 }  // namespace
 
+void SetDriverDefaults(const std::string& problem) {
+  if (problem == "pendulum") {
+    // The paper's figure: the value contour with Monte Carlo phase trajectories.
+    SetDefault("mc_trajectories", "200");
+    // The smooth tanh limit: with the clipped one the Hamiltonian has kinks that random smooth
+    // features fit badly (HJB residual rms ~0.1 against ~0.004, and some Monte Carlo starts
+    // fail). These sizes and scales came out best in a sweep (README).
+    SetDefault("control_limit", "tanh");
+    SetDefault("num_hidden", "200");
+    SetDefault("num_points", "2000");
+    SetDefault("weight_scale", "1");
+    SetDefault("bias_scale", "1");
+    // Undamped policy-iteration steps from the LQR start land far from the answer here (most of
+    // the domain saturates, so the LQR value is a poor start); the trust region's LM is safer.
+    SetDefault("policy_iterations", "0");
+  } else if (problem == "detumbling") {
+    // Body rates decay with time constant ~J / k ~ 20 s: 200 s brings |x| from 1.7 below 1e-3.
+    SetDefault("horizon", "200");
+    // 3-D needs more neurons and points than the 2-D problems: 300 x 2000 reaches
+    // max |V - V*| / max |V*| ~ 2e-8 in under a second (100 neurons stall near 1e-5).
+    SetDefault("num_hidden", "300");
+    SetDefault("num_points", "2000");
+  }
+}
+
 bool BuildProblem(DoubleIntegrator* problem, std::string* error) {
   if (!Positive("state_weight", FLAGS_state_weight, error)) return false;
   problem->state_weight = FLAGS_state_weight;

@@ -17,6 +17,10 @@
 
 namespace xtfc::driver {
 
+// Sets the flag defaults a problem's driver uses where the library's do not suit it (before the
+// command line is parsed); xtfc_bench calls it too, so its "(defaults)" are the driver's.
+void SetDriverDefaults(const std::string& problem);
+
 bool BuildProblem(DoubleIntegrator* problem, std::string* error);
 bool BuildProblem(Nonlinear* problem, std::string* error);
 bool BuildProblem(Pendulum* problem, std::string* error);

@@ -32,7 +32,8 @@
 #include "problems/driver.h"
 #include "problems/problem_flags.h"
 
-DEFINE_string(problem, "detumbling", "double_integrator, nonlinear, pendulum or detumbling.");
+DEFINE_string(problem, "detumbling", "double_integrator, nonlinear, pendulum or detumbling "
+                                     "(give it as --problem=NAME; the driver's defaults apply).");
 DEFINE_string(settings, "", "Settings to compare, ';'-separated; each a space-separated list "
                             "of driver flags name=value (empty: the defaults).");
 DEFINE_int32(repetitions, 3, "Runs per size and setting (median and min-max are reported).");
@@ -333,6 +334,13 @@ int main(int argc, char** argv) {
     std::cerr << "error: " << error << "\n";
     return 1;
   }
+  // The chosen problem's driver defaults, before the command line can override them.
+  std::string problem = "detumbling";  // --problem's default
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg.rfind("--problem=", 0) == 0) problem = arg.substr(10);
+  }
+  xtfc::driver::SetDriverDefaults(problem);
   xtfc::driver::Init(
       "Compares solver settings on one xtfc problem at given sizes.\nUsage: xtfc_bench "
       "--problem=NAME --num_hidden=N1,N2 --num_points=M1,M2 --settings='a=b c=d; e=f'",
