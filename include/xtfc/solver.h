@@ -3,10 +3,11 @@
 //   Step 1, warm start (WarmStartFit): beta = argmin ||H beta - T||^2 + mu ||beta||^2 by dense
 //           QR, H_ij = phi_j(x_i), T_i = V0(x_i) with V0 = x^T Q x (the paper, eq. 18; Q the
 //           quadratic part of r) or the LQR value x^T P x of the linearisation (lqr.h).
-//   Step 1b, optional policy iteration (PolicyIterationStep): with u fixed to the current
-//           policy the residual is linear in beta; each step solves that linear least-squares
-//           problem by dense QR. From a stabilising start every iterate stays stabilising (the
-//           Kleinman / Newton iteration on the HJB).
+//   Step 1b, policy iteration (PolicyIterationStep, options.policy_iterations, default 3): with
+//           u fixed to the current policy the residual is linear in beta; each step solves that
+//           linear least-squares problem by dense QR. From a stabilising start every iterate stays
+//           stabilising (the Kleinman / Newton iteration on the HJB); a step is kept only if it
+//           lowers the cost.
 //   Step 2, refinement (Refine): Ceres minimises 1/2 [(1/M) sum_i res(x_i)^2 + lambda ||beta||^2]
 //           with one residual block per collocation point (hjb_residual.h) and, for lambda > 0,
 //           a ceres::NormalPrior block. Levenberg-Marquardt, dogleg and the line-search
@@ -374,8 +375,8 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
     ++summary->policy_iterations;
   }
   summary->policy_iteration_seconds = policy_iteration.Seconds();
-  summary->initial_cost = internal::HjbCost(set, *model, law, options.regularization);
-  summary->final_cost = summary->initial_cost;
+  summary->initial_cost = cost;
+  summary->final_cost = cost;
 
   if (options.ceres.max_num_iterations > 0) {
     const internal::Stopwatch refine;
