@@ -677,6 +677,14 @@ int Report(const RunRecord& r) {
     std::cerr << "warning: the result is not the stabilising solution of the HJB: " << st.message
               << "\n";
   }
+  // Local stability at the origin does not make the policy good everywhere: say so when closed-
+  // loop runs from the domain fail.
+  if (c.trajectories > 0 && c.converged_fraction < 1) {
+    const int failed = static_cast<int>(std::lround((1 - c.converged_fraction) * c.trajectories));
+    std::cerr << "warning: " << failed << " of " << c.trajectories
+              << " closed-loop runs did not converge (|x(T)| > " << r.simulation.convergence_tolerance
+              << ")\n";
+  }
 
   if (!FLAGS_output_dir.empty()) {
     const std::string dir = FLAGS_output_dir + "/";
