@@ -132,8 +132,8 @@ class HjbAutoDiffFunctor {
 
 // Jets of 32 derivatives: DynamicAutoDiffCostFunction calls the functor ceil(N / stride) times,
 // each pass re-evaluating all N activations on Jets in x, so a wide stride cuts that fixed cost;
-// past ~32 the Jet arithmetic per neuron dominates and wider Jets stop paying (issue 4's
-// measurements: stride 32 is 3.6x faster than stride 4 at N = 1000).
+// past ~32 the Jet arithmetic per neuron dominates and wider Jets stop paying (a prototype at
+// N = 1000 measured stride 32 3.6x faster than Ceres' default of 4).
 constexpr int kAutoDiffStride = 32;
 
 template <int kNumStates, int kNumControls>
