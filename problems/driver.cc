@@ -104,11 +104,6 @@ DEFINE_string(save_model, "", "Path of the trained model (JSON) for xtfc_eval.")
 namespace xtfc::driver {
 namespace {
 
-std::string Lower(std::string s) {
-  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
-
 std::string BadChoice(const char* flag, const std::string& value, const char* choices) {
   return std::string("--") + flag + ": unknown value '" + value + "' (choices: " + choices + ")";
 }
@@ -355,27 +350,37 @@ bool ParseList(const std::string& text, std::vector<double>* values, std::string
   return true;
 }
 
+bool ParseVectorFlag(const char* flag, const std::string& text, int size, bool broadcast,
+                     Eigen::VectorXd* values, std::string* error) {
+  std::vector<double> list;
+  std::string reason;
+  if (!ParseList(text, &list, &reason)) {
+    *error = std::string("--") + flag + ": " + reason;
+    return false;
+  }
+  if (broadcast && list.size() == 1) list.assign(size, list[0]);
+  if (static_cast<int>(list.size()) != size) {
+    *error = std::string("--") + flag + ": expected " + std::to_string(size) + " values, got " +
+             std::to_string(list.size());
+    return false;
+  }
+  *values = Eigen::Map<Eigen::VectorXd>(list.data(), size);
+  return true;
+}
+
+std::string Lower(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
 bool ParseProblemFlags(int num_states, int num_controls, Eigen::VectorXd* lower,
                        Eigen::VectorXd* upper, Eigen::MatrixXd* control_weight,
                        ControlLimitType* limit_type, Eigen::VectorXd* u_min,
                        Eigen::VectorXd* u_max, std::string* error) {
-  std::vector<double> values;
+  // An unset flag leaves its output as it was (the problem's default).
   auto vector_flag = [&](const char* name, const std::string& text, int size, bool broadcast,
                          Eigen::VectorXd* out) {
-    if (text.empty()) return true;
-    std::string reason;
-    if (!ParseList(text, &values, &reason)) {
-      *error = std::string("--") + name + ": " + reason;
-      return false;
-    }
-    if (broadcast && values.size() == 1) values.assign(size, values[0]);
-    if (static_cast<int>(values.size()) != size) {
-      *error = std::string("--") + name + ": expected " + std::to_string(size) + " values, got " +
-               std::to_string(values.size());
-      return false;
-    }
-    *out = Eigen::Map<Eigen::VectorXd>(values.data(), size);
-    return true;
+    return text.empty() || ParseVectorFlag(name, text, size, broadcast, out, error);
   };
   if (!vector_flag("domain_lower", FLAGS_domain_lower, num_states, false, lower) ||
       !vector_flag("domain_upper", FLAGS_domain_upper, num_states, false, upper)) {
@@ -555,18 +560,7 @@ bool StartsFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
   }
   Eigen::VectorXd x0 = 0.9 * upper;
   if (!FLAGS_x0.empty()) {
-    std::vector<double> values;
-    std::string reason;
-    if (!ParseList(FLAGS_x0, &values, &reason)) {
-      *error = "--x0: " + reason;
-      return false;
-    }
-    if (static_cast<int>(values.size()) != n) {
-      *error = "--x0: expected " + std::to_string(n) + " values, got " +
-               std::to_string(values.size());
-      return false;
-    }
-    x0 = Eigen::Map<Eigen::VectorXd>(values.data(), n);
+    if (!ParseVectorFlag("x0", FLAGS_x0, n, false, &x0, error)) return false;
     if (!x0.allFinite()) {
       *error = "--x0: values must be finite";
       return false;

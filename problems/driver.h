@@ -38,6 +38,14 @@ bool WriteFileAtomically(const std::string& path, const std::string& text, std::
 // Comma-separated doubles; false with a reason on malformed input.
 bool ParseList(const std::string& text, std::vector<double>* values, std::string* error);
 
+// The value of --flag as exactly `size` numbers (one value is repeated when broadcast is true);
+// false with "--flag: reason".
+bool ParseVectorFlag(const char* flag, const std::string& text, int size, bool broadcast,
+                     Eigen::VectorXd* values, std::string* error);
+
+// Lower-cased copy, for Ceres' upper-case enum names.
+std::string Lower(std::string s);
+
 // The flags every problem shares, without a problem type: --domain_lower/--domain_upper,
 // --control_weight, --control_limit, --u_min/--u_max. Each output is left untouched when its
 // flag is not set.

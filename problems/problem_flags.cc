@@ -34,23 +34,12 @@ bool Positive(const char* flag, double value, std::string* error) {
 }
 
 // A comma-separated list of `size` positive numbers.
-bool PositiveList(const char* flag, const std::string& text, int size, std::vector<double>* values,
+bool PositiveList(const char* flag, const std::string& text, int size, Eigen::VectorXd* values,
                   std::string* error) {
-  std::string reason;
-  if (!ParseList(text, values, &reason)) {
-    *error = std::string("--") + flag + ": " + reason;
+  if (!ParseVectorFlag(flag, text, size, false, values, error)) return false;
+  if (!(values->allFinite() && values->minCoeff() > 0)) {
+    *error = std::string("--") + flag + ": values must be positive and finite";
     return false;
-  }
-  if (static_cast<int>(values->size()) != size) {
-    *error = std::string("--") + flag + ": expected " + std::to_string(size) + " values, got " +
-             std::to_string(values->size());
-    return false;
-  }
-  for (double v : *values) {
-    if (!(std::isfinite(v) && v > 0)) {
-      *error = std::string("--") + flag + ": values must be positive and finite";
-      return false;
-    }
   }
   return true;
 }
@@ -105,26 +94,19 @@ bool BuildProblem(Pendulum* problem, std::string* error) {
   problem->length = FLAGS_length;
   problem->inertia = FLAGS_inertia_com;
   problem->gravity = FLAGS_gravity;
-  std::vector<double> q;
   if (!FLAGS_q_diag.empty()) {
+    Eigen::VectorXd q;
     if (!PositiveList("q_diag", FLAGS_q_diag, 2, &q, error)) return false;
-    problem->state_weight << q[0], q[1];
+    problem->state_weight = q;
   }
   return ApplyProblemFlags(problem, error);
 }
 
 bool BuildProblem(Detumbling* problem, std::string* error) {
-  std::vector<double> values;
+  Eigen::VectorXd values;
   if (!FLAGS_inertia.empty()) {
     std::string reason;
-    if (!ParseList(FLAGS_inertia, &values, &reason)) {
-      *error = "--inertia: " + reason;
-      return false;
-    }
-    if (values.size() != 9) {
-      *error = "--inertia: expected 9 values, got " + std::to_string(values.size());
-      return false;
-    }
+    if (!ParseVectorFlag("inertia", FLAGS_inertia, 9, false, &values, error)) return false;
     problem->inertia = Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(values.data());
     if (!internal::ValidateControlWeight(problem->inertia, &reason)) {
       // The same test as for R: an inertia matrix is symmetric positive definite.
@@ -136,7 +118,7 @@ bool BuildProblem(Detumbling* problem, std::string* error) {
   }
   if (!FLAGS_q_diag.empty()) {
     if (!PositiveList("q_diag", FLAGS_q_diag, 3, &values, error)) return false;
-    problem->state_weight << values[0], values[1], values[2];
+    problem->state_weight = values;
   }
   if (!FLAGS_r_diag.empty()) {
     if (!FLAGS_control_weight.empty()) {

@@ -1,7 +1,7 @@
 // xtfc_bench: compares Ceres solver settings (and xtfc's) on one problem at given sizes.
 //
-//   xtfc_bench --problem=detumbling --num_hidden=400,1000 --num_points=25000 \
-//       --settings="; linear_solver=dense_normal_cholesky dense_linear_algebra_library=lapack" \
+//   xtfc_bench --problem=detumbling --num_hidden=400,1000 --num_points=25000
+//       --settings="; linear_solver=dense_normal_cholesky dense_linear_algebra_library=lapack"
 //       --repetitions=3 --csv=bench.csv
 //
 // A setting is a space-separated list of driver flags (name=value, the drivers' names and
@@ -193,11 +193,6 @@ double GaussNewtonAlgebraSeconds(int rows, int cols) {
   return times[1];
 }
 
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0 : v[v.size() / 2];
-}
-
 // Comma-separated positive integers taken out of argv before gflags sees it (the drivers'
 // --num_hidden and --num_points are single integers; here they are lists).
 bool TakeList(const char* name, int* argc, char** argv, std::vector<int>* values,
@@ -221,11 +216,6 @@ bool TakeList(const char* name, int* argc, char** argv, std::vector<int>* values
     --i;
   }
   return true;
-}
-
-std::string Lower(std::string s) {
-  for (char& ch : s) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
-  return s;
 }
 
 std::string Describe(const std::string& setting) {
@@ -284,11 +274,11 @@ int Main(const std::vector<int>& sizes_hidden, const std::vector<int>& sizes_poi
           peak.push_back(m.peak_mb);
         }
         const Measurement& m = runs[0];
-        const double per_iteration = m.iterations > 0 ? Median(refine) / m.iterations : 0;
+        const double per_iteration = m.iterations > 0 ? internal::Median(refine) / m.iterations : 0;
         const double lo = *std::min_element(total.begin(), total.end());
         const double hi = *std::max_element(total.begin(), total.end());
         std::cout << std::setprecision(3) << "| `" << Describe(setting) << "` | " << m.iterations
-                  << " | " << Median(warm) << " | " << Median(refine) << " | " << Median(total)
+                  << " | " << internal::Median(warm) << " | " << internal::Median(refine) << " | " << internal::Median(total)
                   << " (" << lo << "-" << hi << ") | " << per_iteration << " | "
                   << per_iteration / algebra << " | " << m.final_cost << " | " << m.accuracy
                   << (m.relative_value_error ? " (rel. V error)" : " (max residual)") << " | "
@@ -307,8 +297,8 @@ int Main(const std::vector<int>& sizes_hidden, const std::vector<int>& sizes_poi
             << Lower(ceres::DenseLinearAlgebraLibraryTypeToString(
                    c.dense_linear_algebra_library_type))
             << "," << JacobianTypeToString(resolved[index].jacobian) << "," << c.num_threads << ",";
-        csv << m.iterations << "," << Median(warm) << "," << Median(refine) << ","
-            << Median(total) << "," << lo << "," << hi << "," << per_iteration << ","
+        csv << m.iterations << "," << internal::Median(warm) << "," << internal::Median(refine) << ","
+            << internal::Median(total) << "," << lo << "," << hi << "," << per_iteration << ","
             << per_iteration / algebra << "," << m.final_cost << "," << m.accuracy << ","
             << (m.relative_value_error ? "relative_value_error" : "max_residual") << ","
             << *std::max_element(peak.begin(), peak.end()) << "\n";
