@@ -51,15 +51,22 @@ DEFINE_double(residual_tolerance, kDefaults.residual_tolerance,
               "r(x) over the points (0: off).");
 DEFINE_string(jacobian, xtfc::JacobianTypeToString(kDefaults.jacobian), "Residual Jacobian: structured (envelope theorem) or "
                                       "autodiff (DynamicAutoDiffCostFunction).");
+DEFINE_bool(whiten, kDefaults.whiten, "Refine in whitened coordinates beta = S^-1 R^-1 gamma "
+                                     "(structured Jacobian only).");
 DEFINE_string(minimizer, "trust_region", "Ceres minimizer: trust_region or line_search.");
 DEFINE_string(trust_region_strategy, "levenberg_marquardt",
               "Ceres trust region strategy: levenberg_marquardt or dogleg.");
 DEFINE_string(dogleg, "traditional_dogleg", "Ceres dogleg type: traditional_dogleg or "
                                             "subspace_dogleg.");
-DEFINE_string(linear_solver, "dense_qr",
+DEFINE_string(linear_solver, "dense_normal_cholesky",
               "Ceres linear solver: dense_qr, dense_normal_cholesky, sparse_normal_cholesky, "
               "cgnr, iterative_schur, sparse_schur, dense_schur.");
 DEFINE_string(dense_linear_algebra_library, "eigen", "Ceres dense linear algebra: eigen or lapack.");
+DEFINE_string(preconditioner, "identity", "Ceres preconditioner of cgnr: identity or jacobi.");
+DEFINE_double(eta, kDefaults.ceres.eta, "Ceres forcing sequence of the iterative linear solver "
+                                        "(its relative model-decrease tolerance).");
+DEFINE_int32(max_linear_solver_iterations, kDefaults.ceres.max_linear_solver_iterations,
+             "Ceres iteration limit of the iterative linear solver.");
 DEFINE_string(line_search_direction, "lbfgs",
               "Ceres line search direction: lbfgs, bfgs, nonlinear_conjugate_gradient or "
               "steepest_descent.");
@@ -237,7 +244,10 @@ std::string SummaryJson(const RunRecord& r) {
       {"line_search_direction",
        Lower(ceres::LineSearchDirectionTypeToString(r.options.ceres.line_search_direction_type))},
       {"linear_solver", Lower(ceres::LinearSolverTypeToString(r.options.ceres.linear_solver_type))},
+      {"preconditioner",
+       Lower(ceres::PreconditionerTypeToString(r.options.ceres.preconditioner_type))},
       {"jacobian", JacobianTypeToString(r.options.jacobian)},
+      {"whitened", s.whitened},
       {"num_points", s.num_points},
       {"num_hidden", s.num_hidden}};
   j["validation"] = {
@@ -461,6 +471,7 @@ bool OptionsFromFlags(SolverOptions* options, std::string* error) {
   options->policy_iterations = FLAGS_policy_iterations;
   options->regularization = FLAGS_regularization;
   options->residual_tolerance = FLAGS_residual_tolerance;
+  options->whiten = FLAGS_whiten;
   if (!StringToJacobianType(FLAGS_jacobian, &options->jacobian)) {
     *error = BadChoice("jacobian", FLAGS_jacobian, "structured, autodiff");
     return false;
@@ -492,6 +503,22 @@ bool OptionsFromFlags(SolverOptions* options, std::string* error) {
                        "eigen, lapack");
     return false;
   }
+  if (!ceres::StringToPreconditionerType(FLAGS_preconditioner, &c.preconditioner_type)) {
+    *error = BadChoice("preconditioner", FLAGS_preconditioner,
+                       "identity, jacobi, schur_jacobi, cluster_jacobi, cluster_tridiagonal");
+    return false;
+  }
+  if (!(FLAGS_eta > 0) || !std::isfinite(FLAGS_eta)) {
+    *error = "--eta: must be positive and finite, got " + std::to_string(FLAGS_eta);
+    return false;
+  }
+  if (FLAGS_max_linear_solver_iterations < 1) {
+    *error = "--max_linear_solver_iterations: must be at least 1, got " +
+             std::to_string(FLAGS_max_linear_solver_iterations);
+    return false;
+  }
+  c.eta = FLAGS_eta;
+  c.max_linear_solver_iterations = FLAGS_max_linear_solver_iterations;
   if (!ceres::StringToLineSearchDirectionType(FLAGS_line_search_direction,
                                               &c.line_search_direction_type)) {
     *error = BadChoice("line_search_direction", FLAGS_line_search_direction,

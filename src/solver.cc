@@ -15,7 +15,19 @@ namespace xtfc {
 SolverOptions::SolverOptions() {
   ceres.minimizer_type = ceres::TRUST_REGION;
   ceres.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
-  ceres.linear_solver_type = ceres::DENSE_QR;
+  // With the refinement whitened (SolverOptions::whiten) the normal equations keep their
+  // accuracy (they square the whitened Jacobian's condition, near 1, not the raw ~1e12), and
+  // forming them costs half a QR's flops: on the pendulum (200 x 2000) an LM iteration took 4.7
+  // ms against 12 ms for DENSE_QR, with the same residual. At 1000 neurons x 25000 points CGNR
+  // is faster still (see the README's tables), but far from a good start its CG iteration counts
+  // grow into the hundreds, so it is not the default.
+  ceres.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
+  // For CGNR: Jacobi preconditioning would, with beta one parameter block, form the whole N x N
+  // J^T J in Ceres' scalar loops; whitening already is the preconditioner.
+  ceres.preconditioner_type = ceres::IDENTITY;
+  // Near-exact Gauss-Newton steps from CGNR: at 1000 x 25000, eta = 1e-6 left every LM step
+  // 1e4 short of the Gauss-Newton decrease, 1e-10 took 20 CG iterations, 1e-14 24.
+  ceres.eta = 1e-10;
   // The cost keeps falling slowly for ever on these ill-conditioned problems; past ~30
   // iterations the validation error no longer moves.
   ceres.max_num_iterations = 30;
@@ -113,7 +125,7 @@ namespace internal {
 
 bool RegularizedLeastSquares(Eigen::MatrixXd* stacked, const Eigen::VectorXd& b, double mu,
                              double floor, Eigen::VectorXd* x, std::string* error,
-                             double* residual_norm) {
+                             double* residual_norm, Whitening* factor) {
   const int cols = static_cast<int>(stacked->cols());
   const int rows = static_cast<int>(stacked->rows()) - cols;
   CHECK_EQ(b.size(), rows);
@@ -155,6 +167,11 @@ bool RegularizedLeastSquares(Eigen::MatrixXd* stacked, const Eigen::VectorXd& b,
   }
   *x = rhs.head(cols).cwiseQuotient(scale);
   if (residual_norm != nullptr) *residual_norm = rhs.tail(rows).norm();
+  if (factor != nullptr) {
+    // dgels leaves R in the upper triangle of the first cols rows.
+    factor->r = stacked->topRows(cols).triangularView<Eigen::Upper>();
+    factor->scale = scale;
+  }
   if (!x->allFinite()) {
     *error = "least squares solution is not finite; raise the regularization";
     return false;

@@ -148,6 +148,39 @@ ceres::CostFunction* MakeAutoDiffHjbCost(const CollocationSet<kNumStates, kNumCo
   return cost;
 }
 
+// Point i's weighted residual at beta and, if jacobian is not null, its structured Jacobian row
+// (N values): weight d_j(x_i) w_j . f(x_i, u*). False on a non-finite residual. No allocation.
+template <int kNumStates, int kNumControls>
+bool EvaluateHjbPoint(const CollocationSet<kNumStates, kNumControls>& set, const ValueModel& model,
+                      const ControlLaw<kNumControls>& law, int i, const double* beta_values,
+                      double* residual, double* jacobian) {
+  const int num_hidden = model.num_hidden();
+  const Eigen::Map<const Eigen::ArrayXd> beta(beta_values, num_hidden);
+  const Eigen::Map<const Eigen::ArrayXd> d(set.slopes(i), num_hidden);
+  const Eigen::MatrixXd& w = model.weights();
+  double vx[kNumStates];
+  for (int k = 0; k < kNumStates; ++k) vx[k] = (w.col(k).array() * d * beta).sum();
+  double u[kNumControls];
+  const double* a = set.drift(i);
+  const double* b = set.input(i);
+  const double res =
+      HjbResidual<double, kNumStates, kNumControls>(law, a, b, set.state_cost(i), vx, u);
+  if (!std::isfinite(res)) return false;
+  const double weight = set.weight();
+  *residual = weight * res;
+  if (jacobian != nullptr) {
+    Eigen::Matrix<double, kNumStates, 1> f;
+    for (int k = 0; k < kNumStates; ++k) {
+      f[k] = a[k];
+      for (int c = 0; c < kNumControls; ++c) f[k] += b[k * kNumControls + c] * u[c];
+    }
+    Eigen::Map<Eigen::VectorXd> row(jacobian, num_hidden);
+    row.noalias() = w * f;
+    row.array() *= weight * d;
+  }
+  return true;
+}
+
 // One point, structured Jacobian.
 template <int kNumStates, int kNumControls>
 class HjbCostFunction final : public ceres::CostFunction {
@@ -161,31 +194,8 @@ class HjbCostFunction final : public ceres::CostFunction {
 
   bool Evaluate(double const* const* parameters, double* residuals,
                 double** jacobians) const override {
-    const int num_hidden = model_->num_hidden();
-    const Eigen::Map<const Eigen::ArrayXd> beta(parameters[0], num_hidden);
-    const Eigen::Map<const Eigen::ArrayXd> d(set_->slopes(index_), num_hidden);
-    const Eigen::MatrixXd& w = model_->weights();
-    double vx[kNumStates];
-    for (int i = 0; i < kNumStates; ++i) vx[i] = (w.col(i).array() * d * beta).sum();
-    double u[kNumControls];
-    const double* a = set_->drift(index_);
-    const double* b = set_->input(index_);
-    const double res =
-        HjbResidual<double, kNumStates, kNumControls>(*law_, a, b, set_->state_cost(index_), vx, u);
-    if (!std::isfinite(res)) return false;
-    const double weight = set_->weight();
-    residuals[0] = weight * res;
-    if (jacobians != nullptr && jacobians[0] != nullptr) {
-      Eigen::Matrix<double, kNumStates, 1> f;
-      for (int i = 0; i < kNumStates; ++i) {
-        f[i] = a[i];
-        for (int k = 0; k < kNumControls; ++k) f[i] += b[i * kNumControls + k] * u[k];
-      }
-      Eigen::Map<Eigen::VectorXd> jacobian(jacobians[0], num_hidden);
-      jacobian.noalias() = w * f;
-      jacobian.array() *= weight * d;
-    }
-    return true;
+    double* jacobian = jacobians != nullptr ? jacobians[0] : nullptr;
+    return EvaluateHjbPoint(*set_, *model_, *law_, index_, parameters[0], residuals, jacobian);
   }
 
  private:

@@ -40,6 +40,7 @@
 #include "xtfc/problem.h"
 #include "xtfc/sampling.h"
 #include "xtfc/value_model.h"
+#include "xtfc/whitening.h"
 
 namespace xtfc {
 
@@ -84,6 +85,10 @@ struct SolverOptions {
   // falling by a few per cent per iteration; 1e-12 is just above that floor. 0 disables it.
   double residual_tolerance = 1e-12;
   JacobianType jacobian = JacobianType::kStructured;
+  // Refine in whitened coordinates (whitening.h), structured Jacobian only: the refinement's
+  // Jacobian becomes near-orthonormal, so options.ceres' default CGNR converges in a few
+  // products. Set false (and ceres.linear_solver_type = DENSE_QR) to refine beta itself.
+  bool whiten = true;
   ceres::Solver::Options ceres;
   // Refinement is skipped when ceres.max_num_iterations is 0.
 
@@ -95,6 +100,8 @@ struct IterationRecord {
   double cost = 0;
   double gradient_norm = 0;
   double seconds = 0;  // since the refinement started
+  double iteration_seconds = 0;  // this iteration alone (Ceres' iteration_time_in_seconds)
+  int linear_solver_iterations = 0;
 };
 
 struct SolverSummary {
@@ -106,6 +113,7 @@ struct SolverSummary {
   int num_hidden = 0;
   int policy_iterations = 0;  // accepted policy-iteration steps
   int iterations = 0;         // Ceres iterations of Step 2 (0 when it was skipped)
+  bool whitened = false;      // Step 2 ran in whitened coordinates
   double warm_start_seconds = 0;
   double policy_iteration_seconds = 0;
   double refine_seconds = 0;
@@ -143,9 +151,10 @@ class Stopwatch {
 // the large matrix is made; it is overwritten. Returns false with a reason if LAPACK fails.
 // If residual_norm is given it gets ||[A; D] x - [b; 0]||, which dgels leaves in the right-hand
 // side's tail: the fit's misfit (plus the small damping term) without re-evaluating A.
+// If factor is given it gets the QR's R and the column scales S: the whitening of A (whitening.h).
 bool RegularizedLeastSquares(Eigen::MatrixXd* stacked, const Eigen::VectorXd& b, double mu,
                              double floor, Eigen::VectorXd* x, std::string* error,
-                             double* residual_norm = nullptr);
+                             double* residual_norm = nullptr, Whitening* factor = nullptr);
 
 // Half widths of the domain: the inputs' scale for the weight draw.
 Eigen::VectorXd InputScale(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper);
@@ -168,7 +177,8 @@ class HistoryRecorder : public ceres::IterationCallback {
   explicit HistoryRecorder(std::vector<IterationRecord>* history) : history_(history) {}
   ceres::CallbackReturnType operator()(const ceres::IterationSummary& summary) override {
     history_->push_back({summary.iteration, summary.cost, summary.gradient_norm,
-                         summary.cumulative_time_in_seconds});
+                         summary.cumulative_time_in_seconds, summary.iteration_time_in_seconds,
+                         summary.linear_solver_iterations});
     return ceres::SOLVER_CONTINUE;
   }
 
@@ -205,10 +215,14 @@ double HjbCost(const CollocationSet<n, m>& set, const ValueModel& model,
 
 // Step 1 on given points. Sets *model's beta; model's w and b are kept. fit_rms gets the RMS
 // misfit of the fit (including the tiny damping term).
+//
+// workspace, if given, is used for the (M + N) x N least-squares matrix and keeps its memory for
+// the next step: on this class of machine first-touching 200 MB costs ~0.5 s, as much as the
+// dense algebra of a Gauss-Newton step at 25000 x 1000.
 template <typename Problem>
 bool WarmStartFit(const Problem& problem, WarmStart warm_start, double regularization,
                   const PointMatrix& points, ValueModel* model, double* fit_rms,
-                  std::string* error) {
+                  std::string* error, Eigen::MatrixXd* workspace = nullptr) {
   constexpr int n = Problem::kNumStates;
   const int num_hidden = model->num_hidden();
   *fit_rms = 0;
@@ -227,7 +241,9 @@ bool WarmStartFit(const Problem& problem, WarmStart warm_start, double regulariz
     target_matrix = lqr.p;
   }
   const int num_points = static_cast<int>(points.rows());
-  Eigen::MatrixXd h(num_points + num_hidden, num_hidden);  // the features, then workspace
+  Eigen::MatrixXd local;
+  Eigen::MatrixXd& h = workspace != nullptr ? *workspace : local;
+  h.resize(num_points + num_hidden, num_hidden);  // the features, then LAPACK's workspace
   Eigen::VectorXd target(num_points);
   Eigen::VectorXd phi(num_hidden);
   for (int i = 0; i < num_points; ++i) {
@@ -247,62 +263,124 @@ bool WarmStartFit(const Problem& problem, WarmStart warm_start, double regulariz
   return true;
 }
 
-// Step 1b: one policy-iteration step on the collocation set: with u_k = u*(Vx(beta_k)) fixed,
-// minimise (1/M) sum (Vx . (A + B u_k) + r + g(u_k))^2 + lambda ||beta||^2 over beta, damped by
-// floor relative to the columns (see RegularizedLeastSquares). By the envelope theorem this is
-// the Gauss-Newton step of the refinement's own least-squares problem.
+namespace internal {
+
+// The policy-iteration least-squares system at the model's beta: rows 0..M-1 of *jacobian get
+// the structured Jacobian (the rest is left for RegularizedLeastSquares), *rhs = J beta - res.
 template <int n, int m>
-bool PolicyIterationStep(const CollocationSet<n, m>& set, const ControlLaw<m>& law, double lambda,
-                         double floor, ValueModel* model, std::string* error) {
+bool FillPolicySystem(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
+                      const ValueModel& model, Eigen::MatrixXd* jacobian, Eigen::VectorXd* rhs,
+                      std::string* error) {
   const int num_points = set.num_points();
-  const int num_hidden = model->num_hidden();
-  Eigen::MatrixXd jacobian(num_points + num_hidden, num_hidden);  // then workspace
-  Eigen::VectorXd rhs(num_points);
+  const int num_hidden = model.num_hidden();
+  jacobian->resize(num_points + num_hidden, num_hidden);
+  rhs->resize(num_points);
   Eigen::VectorXd row(num_hidden);
   for (int i = 0; i < num_points; ++i) {
-    const HjbCostFunction<n, m> point(&set, model, &law, i);
-    const double* parameters[] = {model->beta().data()};
-    double* jacobians[] = {row.data()};
     double res = 0;
-    if (!point.Evaluate(parameters, &res, jacobians)) {
+    if (!EvaluateHjbPoint(set, model, law, i, model.beta().data(), &res, row.data())) {
       *error = "policy iteration: non-finite HJB residual";
       return false;
     }
     // res = J beta + c exactly for fixed u (V is linear in beta), so c = res - J beta.
-    jacobian.row(i) = row.transpose();
-    rhs[i] = -(res - row.dot(model->beta()));
+    jacobian->row(i) = row.transpose();
+    (*rhs)[i] = -(res - row.dot(model.beta()));
   }
+  return true;
+}
+
+}  // namespace internal
+
+// Step 1b: one policy-iteration step on the collocation set: with u_k = u*(Vx(beta_k)) fixed,
+// minimise (1/M) sum (Vx . (A + B u_k) + r + g(u_k))^2 + lambda ||beta||^2 over beta, damped by
+// floor relative to the columns (see RegularizedLeastSquares). By the envelope theorem this is
+// the Gauss-Newton step of the refinement's own least-squares problem. whitening, if given,
+// gets the QR's factors: the whitening at beta_k (whitening.h). workspace as for WarmStartFit.
+template <int n, int m>
+bool PolicyIterationStep(const CollocationSet<n, m>& set, const ControlLaw<m>& law, double lambda,
+                         double floor, ValueModel* model, std::string* error,
+                         Whitening* whitening = nullptr, Eigen::MatrixXd* workspace = nullptr) {
+  Eigen::MatrixXd local;
+  Eigen::MatrixXd& jacobian = workspace != nullptr ? *workspace : local;
+  Eigen::VectorXd rhs;
+  if (!internal::FillPolicySystem(set, law, *model, &jacobian, &rhs, error)) return false;
   Eigen::VectorXd beta;
-  if (!internal::RegularizedLeastSquares(&jacobian, rhs, lambda, floor, &beta, error)) {
+  if (!internal::RegularizedLeastSquares(&jacobian, rhs, lambda, floor, &beta, error, nullptr,
+                                         whitening)) {
     return false;
   }
   *model->mutable_beta() = beta;
   return true;
 }
 
-// Step 2 on a collocation set, from the model's current beta.
+// The whitening at the model's beta (one dense QR, as a policy-iteration step without the step).
+template <int n, int m>
+bool ComputeWhitening(const CollocationSet<n, m>& set, const ControlLaw<m>& law, double lambda,
+                      double floor, const ValueModel& model, Whitening* whitening,
+                      std::string* error, Eigen::MatrixXd* workspace = nullptr) {
+  Eigen::MatrixXd local;
+  Eigen::MatrixXd& jacobian = workspace != nullptr ? *workspace : local;
+  Eigen::VectorXd rhs;
+  if (!internal::FillPolicySystem(set, law, model, &jacobian, &rhs, error)) return false;
+  Eigen::VectorXd unused;
+  return internal::RegularizedLeastSquares(&jacobian, rhs, lambda, floor, &unused, error,
+                                           nullptr, whitening);
+}
+
+// Step 2 on a collocation set, from the model's current beta. With options.whiten (and the
+// structured Jacobian) Ceres works on whitened coordinates (whitening.h): from *whitening if it
+// is given and valid, else from one QR at the current beta.
 template <int n, int m>
 bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
-            const SolverOptions& options, ValueModel* model, SolverSummary* summary) {
-  ceres::Problem problem;
-  double* beta = model->mutable_beta()->data();
+            const SolverOptions& options, ValueModel* model, SolverSummary* summary,
+            const Whitening* whitening = nullptr) {
   const int num_hidden = model->num_hidden();
-  problem.AddParameterBlock(beta, num_hidden);
+  const bool whiten = options.whiten && options.jacobian == JacobianType::kStructured;
+  std::unique_ptr<WhitenedHjb<n, m>> whitened;
+  if (whiten) {
+    Whitening factors;
+    if (whitening != nullptr && whitening->size() == num_hidden && whitening->IsValid()) {
+      factors = *whitening;
+    } else if (!ComputeWhitening(set, law, options.regularization, options.ceres.min_lm_diagonal,
+                                 *model, &factors, &summary->message)) {
+      return false;
+    }
+    whitened = std::make_unique<WhitenedHjb<n, m>>(&set, model, &law, std::move(factors));
+  }
+  ceres::Problem::Options problem_options;
+  problem_options.evaluation_callback = whitened.get();
+  ceres::Problem problem(problem_options);
+  double* parameters = whiten ? whitened->gamma() : model->mutable_beta()->data();
+  problem.AddParameterBlock(parameters, num_hidden);
   for (int i = 0; i < set.num_points(); ++i) {
-    problem.AddResidualBlock(MakeHjbCost(options.jacobian, &set, model, &law, i), nullptr, beta);
+    ceres::CostFunction* cost =
+        whiten ? new WhitenedHjbCostFunction<n, m>(whitened.get(), i)
+               : MakeHjbCost(options.jacobian, &set, model, &law, i);
+    problem.AddResidualBlock(cost, nullptr, parameters);
   }
   if (options.regularization > 0) {
-    const Eigen::MatrixXd a =
-        std::sqrt(options.regularization) * Eigen::MatrixXd::Identity(num_hidden, num_hidden);
+    // lambda ||beta||^2 = ||sqrt(lambda) S^-1 R^-1 gamma||^2 in whitened coordinates.
+    Eigen::MatrixXd a = Eigen::MatrixXd::Identity(num_hidden, num_hidden);
+    if (whiten) {
+      const Whitening& w = whitened->whitening();
+      a = w.scale.cwiseInverse().asDiagonal() *
+          w.r.triangularView<Eigen::Upper>().solve(Eigen::MatrixXd::Identity(num_hidden,
+                                                                             num_hidden));
+    }
+    a *= std::sqrt(options.regularization);
     problem.AddResidualBlock(new ceres::NormalPrior(a, Eigen::VectorXd::Zero(num_hidden)),
-                             nullptr, beta);
+                             nullptr, parameters);
   }
   ceres::Solver::Options ceres_options = options.ceres;
+  // Whitening is the scaling; Jacobi scaling on top would spread the near-unit spectrum.
+  if (whiten) ceres_options.jacobi_scaling = false;
   internal::HistoryRecorder recorder(&summary->history);
   ceres_options.callbacks.push_back(&recorder);
   internal::CostThreshold threshold(internal::CostThresholdFor(set, options.residual_tolerance));
   if (options.residual_tolerance > 0) ceres_options.callbacks.push_back(&threshold);
   ceres::Solve(ceres_options, &problem, &summary->ceres);
+  if (whiten) *model->mutable_beta() = whitened->CurrentBeta();
+  summary->whitened = whiten;
   if (!summary->ceres.IsSolutionUsable()) {
     // Near the Gauss-Newton fixed point (policy iteration often leaves it there) the LM steps
     // can all come out "invalid" (a model cost change of zero up to rounding), and Ceres then
@@ -342,9 +420,11 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
   summary->num_points = static_cast<int>(points.rows());
   summary->num_hidden = model->num_hidden();
 
+  // One (M + N) x N buffer for every dense QR of Steps 1 and 1b (see WarmStartFit).
+  Eigen::MatrixXd workspace;
   const internal::Stopwatch warm_start;
   if (!WarmStartFit(problem, options.warm_start, options.warm_start_regularization, points, model,
-                    &summary->warm_start_fit_rms, &summary->message)) {
+                    &summary->warm_start_fit_rms, &summary->message, &workspace)) {
     return false;
   }
   // The collocation set's per-point data belong to the refinement, but building them is part of
@@ -360,10 +440,13 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
   // kept only if it lowers the cost; the first that does not ends Step 1b.
   double cost = summary->warm_start_cost;
   const double converged = internal::CostThresholdFor(set, options.residual_tolerance);
+  // The last step's QR whitens the refinement (the Jacobian at its start point, one step
+  // behind the refinement's own start; whitening needs only a nearby point).
+  Whitening whitening;
   for (int k = 0; k < options.policy_iterations && !(cost <= converged); ++k) {
     const Eigen::VectorXd previous = model->beta();
     if (!PolicyIterationStep(set, law, options.regularization, options.ceres.min_lm_diagonal,
-                             model, &summary->message)) {
+                             model, &summary->message, &whitening, &workspace)) {
       return false;
     }
     const double next = internal::HjbCost(set, *model, law, options.regularization);
@@ -380,7 +463,15 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
 
   if (options.ceres.max_num_iterations > 0) {
     const internal::Stopwatch refine;
-    if (!Refine(set, law, options, model, summary)) return false;
+    if (options.whiten && options.jacobian == JacobianType::kStructured &&
+        whitening.size() == 0 &&
+        !ComputeWhitening(set, law, options.regularization, options.ceres.min_lm_diagonal,
+                          *model, &whitening, &summary->message, &workspace)) {
+      return false;
+    }
+    // Ceres allocates its own Jacobian; the QR buffer is no longer needed.
+    workspace = Eigen::MatrixXd();
+    if (!Refine(set, law, options, model, summary, &whitening)) return false;
     summary->refine_seconds = refine.Seconds();
   }
   summary->total_seconds = total.Seconds();

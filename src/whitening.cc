@@ -1,0 +1,67 @@
+#include "xtfc/whitening.h"
+
+#include <atomic>
+#include <cmath>
+
+extern "C" {
+// BLAS: triangular matrix-vector product and solve; triangular solve with many right-hand sides.
+void dtrmv_(const char* uplo, const char* trans, const char* diag, const int* n, const double* a,
+            const int* lda, double* x, const int* incx);
+void dtrsv_(const char* uplo, const char* trans, const char* diag, const int* n, const double* a,
+            const int* lda, double* x, const int* incx);
+void dtrsm_(const char* side, const char* uplo, const char* trans, const char* diag, const int* m,
+            const int* n, const double* alpha, const double* a, const int* lda, double* b,
+            const int* ldb);
+}
+
+namespace xtfc {
+
+bool Whitening::IsValid() const {
+  const int n = size();
+  if (n == 0 || r.rows() != n || r.cols() != n) return false;
+  for (int j = 0; j < n; ++j) {
+    if (!std::isfinite(scale[j]) || scale[j] == 0) return false;
+    if (!std::isfinite(r(j, j)) || r(j, j) == 0) return false;
+  }
+  return true;
+}
+
+Eigen::VectorXd Whitening::ToBeta(const Eigen::VectorXd& gamma) const {
+  CHECK_EQ(gamma.size(), size());
+  Eigen::VectorXd beta = gamma;
+  const int n = size();
+  const int one = 1;
+  dtrsv_("U", "N", "N", &n, r.data(), &n, beta.data(), &one);
+  return beta.cwiseQuotient(scale);
+}
+
+Eigen::VectorXd Whitening::ToGamma(const Eigen::VectorXd& beta) const {
+  CHECK_EQ(beta.size(), size());
+  Eigen::VectorXd gamma = beta.cwiseProduct(scale);
+  const int n = size();
+  const int one = 1;
+  dtrmv_("U", "N", "N", &n, r.data(), &n, gamma.data(), &one);
+  return gamma;
+}
+
+void Whitening::WhitenRows(int rows, double* block) const {
+  const int n = size();
+  if (rows <= 0) return;
+  // Row-major rows x n is column-major n x rows: J S^-1 R^-1 = X  <=>  R^T X^T = S^-1 J^T.
+  for (int k = 0; k < rows; ++k) {
+    Eigen::Map<Eigen::VectorXd> row(block + static_cast<size_t>(k) * n, n);
+    row.array() /= scale.array();
+  }
+  const double one = 1.0;
+  dtrsm_("L", "U", "T", "N", &n, &rows, &one, r.data(), &n, block, &n);
+}
+
+namespace internal {
+
+uint64_t NextWhiteningStamp() {
+  static std::atomic<uint64_t> next{0};
+  return ++next;
+}
+
+}  // namespace internal
+}  // namespace xtfc
