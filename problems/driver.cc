@@ -52,7 +52,7 @@ DEFINE_double(residual_tolerance, kDefaults.residual_tolerance,
 DEFINE_string(jacobian, xtfc::JacobianTypeToString(kDefaults.jacobian), "Residual Jacobian: structured (envelope theorem) or "
                                       "autodiff (DynamicAutoDiffCostFunction).");
 DEFINE_bool(whiten, kDefaults.whiten, "Refine in whitened coordinates beta = S^-1 R^-1 gamma "
-                                     "(structured Jacobian only).");
+                                     "(false: refine beta; then use --linear_solver=dense_qr).");
 DEFINE_string(minimizer, "trust_region", "Ceres minimizer: trust_region or line_search.");
 DEFINE_string(trust_region_strategy, "levenberg_marquardt",
               "Ceres trust region strategy: levenberg_marquardt or dogleg.");

@@ -18,6 +18,7 @@ xtfc_test(value_model_test)
 xtfc_test(hjb_residual_test)
 xtfc_test(problems_test)
 xtfc_test(solver_test)
+xtfc_test(whitening_test)
 xtfc_test(simulation_test)
 xtfc_test(model_io_test)
 

@@ -72,7 +72,9 @@ TEST_F(DriverTest, DoubleIntegratorDefaultsWriteEveryOutput) {
     EXPECT_TRUE(j["solver"].contains(key)) << key;
   }
   EXPECT_EQ(j["solver"]["minimizer"], "trust_region");
-  EXPECT_EQ(j["solver"]["linear_solver"], "dense_qr");
+  EXPECT_EQ(j["solver"]["linear_solver"], "dense_normal_cholesky");
+  EXPECT_EQ(j["solver"]["preconditioner"], "identity");
+  EXPECT_TRUE(j["solver"]["whitened"].get<bool>());
   EXPECT_EQ(j["solver"]["jacobian"], "structured");
   EXPECT_TRUE(j["stability"]["stabilising"].get<bool>());
   // Every flag is recorded, and the drivers' defaults are the library's.

@@ -47,24 +47,46 @@ TEST(Solve, NonlinearDefaults) {
   EXPECT_TRUE(out.stability.stabilising) << out.stability.message;
 }
 
-// Every refinement method reaches the targets on its own (no policy iteration): LM with either
-// Jacobian, and dogleg.
+// Every refinement method reaches the targets on its own (no policy iteration): LM in whitened
+// coordinates with either Jacobian and with each of Ceres' dense and iterative solvers, dogleg,
+// and LM on beta itself (whiten = false) with DENSE_QR.
 TEST(Solve, EveryRefinementMethodReachesTheTargets) {
-  for (int variant = 0; variant < 3; ++variant) {
+  for (int variant = 0; variant < 6; ++variant) {
     SolverOptions options;
     options.policy_iterations = 0;
     if (variant == 1) {
       options.jacobian = JacobianType::kAutoDiff;
     } else if (variant == 2) {
       options.ceres.trust_region_strategy_type = ceres::DOGLEG;
+    } else if (variant == 3) {
+      options.ceres.linear_solver_type = ceres::CGNR;
+    } else if (variant == 4) {
+      options.ceres.linear_solver_type = ceres::DENSE_QR;
+      options.ceres.dense_linear_algebra_library_type = ceres::LAPACK;
+    } else if (variant == 5) {
+      options.whiten = false;
+      options.ceres.linear_solver_type = ceres::DENSE_QR;
     }
     const Outcome p1 = SolveAndValidate(DoubleIntegrator(), options);
+    EXPECT_EQ(p1.summary.whitened, options.whiten);
     EXPECT_LE(p1.validation.max_abs_value_error, kP1Value) << variant;
     EXPECT_LE(p1.validation.max_abs_control_error, kP1Control) << variant;
     const Outcome p2 = SolveAndValidate(Nonlinear(), options);
     EXPECT_LE(p2.validation.max_abs_value_error, kP2Value) << variant;
     EXPECT_LE(p2.validation.max_abs_control_error, kP2Control) << variant;
   }
+}
+
+// Why whitening: on beta itself the normal equations square a condition number of ~1e12, and
+// the Cholesky factorisation fails or stalls far from the accuracy whitening reaches.
+TEST(Solve, WhiteningIsWhatMakesTheNormalEquationsWork) {
+  SolverOptions options;
+  options.policy_iterations = 0;
+  const Outcome whitened = SolveAndValidate(Nonlinear(), options);
+  options.whiten = false;
+  const Outcome raw = SolveAndValidate(Nonlinear(), options);
+  EXPECT_LE(whitened.validation.max_abs_value_error, kP2Value);
+  EXPECT_GT(raw.validation.max_abs_value_error, 100 * whitened.validation.max_abs_value_error);
 }
 
 // L-BFGS on the same residual blocks reaches at least the paper's accuracy (< 1e-3 and < 1e-4).

@@ -85,9 +85,10 @@ struct SolverOptions {
   // falling by a few per cent per iteration; 1e-12 is just above that floor. 0 disables it.
   double residual_tolerance = 1e-12;
   JacobianType jacobian = JacobianType::kStructured;
-  // Refine in whitened coordinates (whitening.h), structured Jacobian only: the refinement's
-  // Jacobian becomes near-orthonormal, so options.ceres' default CGNR converges in a few
-  // products. Set false (and ceres.linear_solver_type = DENSE_QR) to refine beta itself.
+  // Refine in whitened coordinates (whitening.h): the refinement's Jacobian becomes
+  // near-orthonormal, so the default normal equations (and CGNR) keep full accuracy. Set false
+  // to refine beta itself; then use ceres.linear_solver_type = DENSE_QR, as the raw normal
+  // equations square a condition number of ~1e12 and fail.
   bool whiten = true;
   ceres::Solver::Options ceres;
   // Refinement is skipped when ceres.max_num_iterations is 0.
@@ -327,15 +328,15 @@ bool ComputeWhitening(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
                                            nullptr, whitening);
 }
 
-// Step 2 on a collocation set, from the model's current beta. With options.whiten (and the
-// structured Jacobian) Ceres works on whitened coordinates (whitening.h): from *whitening if it
-// is given and valid, else from one QR at the current beta.
+// Step 2 on a collocation set, from the model's current beta. With options.whiten Ceres works on
+// whitened coordinates (whitening.h): from *whitening if it is given and valid, else from one QR
+// at the current beta.
 template <int n, int m>
 bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
             const SolverOptions& options, ValueModel* model, SolverSummary* summary,
             const Whitening* whitening = nullptr) {
   const int num_hidden = model->num_hidden();
-  const bool whiten = options.whiten && options.jacobian == JacobianType::kStructured;
+  const bool whiten = options.whiten;
   std::unique_ptr<WhitenedHjb<n, m>> whitened;
   if (whiten) {
     Whitening factors;
@@ -345,7 +346,8 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
                                  *model, &factors, &summary->message)) {
       return false;
     }
-    whitened = std::make_unique<WhitenedHjb<n, m>>(&set, model, &law, std::move(factors));
+    whitened = std::make_unique<WhitenedHjb<n, m>>(&set, model, &law, std::move(factors),
+                                                   options.jacobian);
   }
   ceres::Problem::Options problem_options;
   problem_options.evaluation_callback = whitened.get();
@@ -463,8 +465,7 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
 
   if (options.ceres.max_num_iterations > 0) {
     const internal::Stopwatch refine;
-    if (options.whiten && options.jacobian == JacobianType::kStructured &&
-        whitening.size() == 0 &&
+    if (options.whiten && whitening.size() == 0 &&
         !ComputeWhitening(set, law, options.regularization, options.ceres.min_lm_diagonal,
                           *model, &whitening, &summary->message, &workspace)) {
       return false;

@@ -37,6 +37,7 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "Eigen/Core"
@@ -77,11 +78,20 @@ template <int kNumStates, int kNumControls>
 class WhitenedHjb : public ceres::EvaluationCallback {
  public:
   // gamma starts at the whitened coordinates of model's beta. set, model and law must outlive
-  // this object; model's beta is not changed (see beta()).
+  // this object; model's beta is not changed (see CurrentBeta()). jacobian picks how each
+  // point's raw row d res / d beta is made before whitening: the structured formula, or Ceres'
+  // autodiff cost function of hjb_residual.h (the design card's Jets).
   WhitenedHjb(const CollocationSet<kNumStates, kNumControls>* set, const ValueModel* model,
-              const ControlLaw<kNumControls>* law, Whitening whitening)
+              const ControlLaw<kNumControls>* law, Whitening whitening,
+              JacobianType jacobian = JacobianType::kStructured)
       : set_(set), model_(model), law_(law), whitening_(std::move(whitening)) {
     CHECK_EQ(whitening_.size(), model_->num_hidden());
+    if (jacobian == JacobianType::kAutoDiff) {
+      autodiff_.reserve(set_->num_points());
+      for (int i = 0; i < set_->num_points(); ++i) {
+        autodiff_.emplace_back(MakeAutoDiffHjbCost(set_, model_, law_, i));
+      }
+    }
     gamma_ = whitening_.ToGamma(model_->beta());
     beta_ = whitening_.ToBeta(gamma_);
     stamp_ = internal::NextWhiteningStamp();
@@ -102,9 +112,7 @@ class WhitenedHjb : public ceres::EvaluationCallback {
 
   // Point i's weighted residual and, if jacobian is not null, its row d res / d gamma.
   bool Evaluate(int i, double* residual, double* jacobian) const {
-    if (!EvaluateHjbPoint(*set_, *model_, *law_, i, beta_.data(), residual, nullptr)) {
-      return false;
-    }
+    if (!RawPoint(i, residual, nullptr)) return false;
     if (jacobian != nullptr) {
       const double* row = WhitenedRow(i);
       if (row == nullptr) return false;
@@ -134,8 +142,7 @@ class WhitenedHjb : public ceres::EvaluationCallback {
       chunk.finite = true;
       double res = 0;
       for (int k = 0; k < rows && chunk.finite; ++k) {
-        chunk.finite = EvaluateHjbPoint(*set_, *model_, *law_, first + k, beta_.data(), &res,
-                                        chunk.rows.data() + static_cast<size_t>(k) * n);
+        chunk.finite = RawPoint(first + k, &res, chunk.rows.data() + static_cast<size_t>(k) * n);
       }
       if (chunk.finite) whitening_.WhitenRows(rows, chunk.rows.data());
       chunk.stamp = stamp_;
@@ -145,10 +152,21 @@ class WhitenedHjb : public ceres::EvaluationCallback {
     return chunk.rows.data() + static_cast<size_t>(i - index * kWhitenedChunk) * n;
   }
 
+  // Point i's weighted residual and, if row is not null, its raw Jacobian row, at beta_.
+  bool RawPoint(int i, double* residual, double* row) const {
+    if (autodiff_.empty()) {
+      return EvaluateHjbPoint(*set_, *model_, *law_, i, beta_.data(), residual, row);
+    }
+    const double* parameters[] = {beta_.data()};
+    double* jacobians[] = {row};
+    return autodiff_[i]->Evaluate(parameters, residual, row != nullptr ? jacobians : nullptr);
+  }
+
   const CollocationSet<kNumStates, kNumControls>* set_;
   const ValueModel* model_;
   const ControlLaw<kNumControls>* law_;
   Whitening whitening_;
+  std::vector<std::unique_ptr<ceres::CostFunction>> autodiff_;  // empty: structured rows
   Eigen::VectorXd gamma_;
   Eigen::VectorXd beta_;
   uint64_t stamp_ = 0;
