@@ -226,7 +226,7 @@ std::string SummaryJson(const RunRecord& r) {
                    {"policy_iteration", s.policy_iteration_seconds},
                    {"refine", s.refine_seconds},
                    {"total", s.total_seconds}};
-  const bool ran_ceres = r.options.ceres.max_num_iterations > 0;
+  const bool ran_ceres = s.refined;
   j["solver"] = {
       {"warm_start_cost", s.warm_start_cost},
       {"warm_start_fit_rms", s.warm_start_fit_rms},
@@ -235,7 +235,8 @@ std::string SummaryJson(const RunRecord& r) {
       {"iterations", s.iterations},
       {"policy_iterations", s.policy_iterations},
       {"termination", ran_ceres ? Lower(ceres::TerminationTypeToString(s.ceres.termination_type))
-                                : "no_refinement"},
+                      : r.options.ceres.max_num_iterations > 0 ? "converged_before_refinement"
+                                                               : "no_refinement"},
       {"message", s.ceres.message},
       {"refinement_note", s.refinement_note},
       {"minimizer", Lower(ceres::MinimizerTypeToString(r.options.ceres.minimizer_type))},
@@ -653,10 +654,13 @@ int Report(const RunRecord& r) {
   out << "  warm start " << WarmStartToString(o.warm_start) << "    " << s.warm_start_seconds
       << " s, cost " << s.warm_start_cost << "\n";
   if (o.policy_iterations > 0) {
-    out << "  policy iteration   " << o.policy_iterations << " steps, "
+    out << "  policy iteration   " << s.policy_iterations << " of " << o.policy_iterations
+        << " steps, "
         << s.policy_iteration_seconds << " s, cost " << s.initial_cost << "\n";
   }
-  if (o.ceres.max_num_iterations > 0) {
+  if (!s.refined && !s.refinement_note.empty()) {
+    out << "  refinement         skipped: " << s.refinement_note << "\n";
+  } else if (s.refined) {
     const std::string method =
         o.ceres.minimizer_type == ceres::TRUST_REGION
             ? Lower(ceres::TrustRegionStrategyTypeToString(o.ceres.trust_region_strategy_type)) +

@@ -74,7 +74,10 @@ TEST_F(DriverTest, DoubleIntegratorDefaultsWriteEveryOutput) {
   EXPECT_EQ(j["solver"]["minimizer"], "trust_region");
   EXPECT_EQ(j["solver"]["linear_solver"], "dense_normal_cholesky");
   EXPECT_EQ(j["solver"]["preconditioner"], "identity");
-  EXPECT_TRUE(j["solver"]["whitened"].get<bool>());
+  // Policy iteration met the residual tolerance, so Ceres was not run (nor whitened).
+  EXPECT_EQ(j["solver"]["termination"], "converged_before_refinement");
+  EXPECT_FALSE(j["solver"]["whitened"].get<bool>());
+  EXPECT_TRUE(j["settings"]["whiten"].get<bool>());
   EXPECT_EQ(j["solver"]["jacobian"], "structured");
   EXPECT_TRUE(j["stability"]["stabilising"].get<bool>());
   // Every flag is recorded, and the drivers' defaults are the library's.
@@ -142,6 +145,10 @@ TEST_F(DriverTest, BadInputFailsCleanly) {
       {"--trust_region_strategy=cauchy", "--trust_region_strategy"},
       {"--linear_solver=magic", "--linear_solver"},
       {"--dense_linear_algebra_library=mkl", "--dense_linear_algebra_library"},
+      {"--preconditioner=ilu", "--preconditioner"},
+      {"--eta=0", "--eta"},
+      {"--eta=nan", "--eta"},
+      {"--max_linear_solver_iterations=0", "--max_linear_solver_iterations"},
       {"--line_search_direction=adam", "--line_search_direction"},
       {"--num_hidden=0", "--num_hidden"},
       {"--num_hidden=-3", "--num_hidden"},

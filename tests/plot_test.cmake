@@ -1,6 +1,8 @@
 # Runs a driver, then tools/plot.py on its output directory, and checks the figures exist.
 file(REMOVE_RECURSE ${WORK_DIR})
-execute_process(COMMAND ${DRIVER} --mc_trajectories=5 --output_dir=${WORK_DIR} OUTPUT_QUIET
+# --policy_iterations=0: with policy iteration the tolerance is met before Ceres runs, and
+# loss.png plots Ceres iterations.
+execute_process(COMMAND ${DRIVER} --mc_trajectories=5 --policy_iterations=0 --output_dir=${WORK_DIR} OUTPUT_QUIET
                 RESULT_VARIABLE code)
 if(NOT code EQUAL 0)
   message(FATAL_ERROR "driver failed (${code})")

@@ -38,6 +38,16 @@ TEST(Solve, DoubleIntegratorDefaults) {
   EXPECT_LE(out.validation.max_abs_control_error, kP1Control);
   EXPECT_TRUE(out.stability.stabilising) << out.stability.message;
   EXPECT_LT(out.summary.final_cost, 1e-3 * out.summary.warm_start_cost);
+  // Policy iteration met the residual tolerance, so Ceres was not set up at all.
+  EXPECT_FALSE(out.summary.refined);
+  EXPECT_EQ(out.summary.iterations, 0);
+  EXPECT_FALSE(out.summary.refinement_note.empty());
+  SolverOptions options;
+  options.residual_tolerance = 0;
+  options.ceres.max_num_iterations = 2;
+  const Outcome refined = SolveAndValidate(DoubleIntegrator(), options);
+  EXPECT_TRUE(refined.summary.refined);
+  EXPECT_LE(refined.validation.max_abs_value_error, kP1Value);
 }
 
 TEST(Solve, NonlinearDefaults) {
@@ -100,6 +110,17 @@ TEST(Solve, LbfgsReachesThePapersAccuracy) {
   EXPECT_LE(p1.validation.max_abs_value_error, 1e-3);
   const Outcome p2 = SolveAndValidate(Nonlinear(), options);
   EXPECT_LE(p2.validation.max_abs_value_error, 1e-4);
+  // In whitened coordinates (the default) L-BFGS meets the Gauss-Newton targets too, in tens of
+  // iterations (measured: 9 and 6, to 4e-11 and 1.4e-12); on beta itself 1000 iterations end
+  // near 1e-6 (measured 1.2e-6 and 4.9e-7).
+  EXPECT_TRUE(p1.summary.whitened);
+  EXPECT_LE(p1.validation.max_abs_value_error, kP1Value);
+  EXPECT_LE(p2.validation.max_abs_value_error, kP2Value);
+  EXPECT_LE(p1.summary.iterations, 100);
+  EXPECT_LE(p2.summary.iterations, 100);
+  options.whiten = false;
+  const Outcome raw = SolveAndValidate(DoubleIntegrator(), options);
+  EXPECT_GT(raw.validation.max_abs_value_error, 100 * p1.validation.max_abs_value_error);
 }
 
 // Problem 2 reaches its targets from every warm start (its LQR value is V*, so the lqr start

@@ -53,6 +53,9 @@ struct Measurement {
   std::string error;
   int iterations = 0;
   double warm = 0, refine = 0, total = 0, final_cost = 0, accuracy = 0;
+  // Median over Ceres iterations 1.. of iteration_time_in_seconds and linear_solver_iterations
+  // (0 without iterations): an iteration's own cost, without the refinement's set-up.
+  double per_iteration = 0, linear_iterations = 0;
   bool relative_value_error = false;  // accuracy is max |V - V*| / max |V*|, else max |res|
   double peak_mb = 0;
 };
@@ -114,6 +117,13 @@ Measurement Measure() {
   m.refine = summary.refine_seconds;
   m.total = summary.total_seconds;
   m.final_cost = summary.final_cost;
+  std::vector<double> seconds, linear;
+  for (size_t k = 1; k < summary.ceres.iterations.size(); ++k) {
+    seconds.push_back(summary.ceres.iterations[k].iteration_time_in_seconds);
+    linear.push_back(summary.ceres.iterations[k].linear_solver_iterations);
+  }
+  m.per_iteration = seconds.empty() ? 0 : internal::Median(seconds);
+  m.linear_iterations = linear.empty() ? 0 : internal::Median(linear);
   m.relative_value_error = v.has_exact_value;
   m.accuracy = v.has_exact_value ? v.max_abs_value_error / v.max_abs_exact_value
                                  : v.max_abs_residual;
@@ -147,7 +157,8 @@ Measurement RunChild(const std::string& setting, int num_hidden, int num_points)
     std::ostringstream out;
     out << std::setprecision(17) << r.ok << " " << r.iterations << " " << r.warm << " "
         << r.refine << " " << r.total << " " << r.final_cost << " " << r.accuracy << " "
-        << r.relative_value_error << " " << r.error;
+        << r.per_iteration << " " << r.linear_iterations << " " << r.relative_value_error << " "
+        << r.error;
     const std::string text = out.str();
     if (write(fds[1], text.data(), text.size()) < 0) _exit(2);
     close(fds[1]);
@@ -164,7 +175,7 @@ Measurement RunChild(const std::string& setting, int num_hidden, int num_points)
   wait4(pid, &status, 0, &usage);
   std::istringstream in(text);
   in >> m.ok >> m.iterations >> m.warm >> m.refine >> m.total >> m.final_cost >> m.accuracy >>
-      m.relative_value_error;
+      m.per_iteration >> m.linear_iterations >> m.relative_value_error;
   std::getline(in, m.error);
   m.error = Trim(m.error);
   if (!in && text.empty()) m.error = "the run crashed (status " + std::to_string(status) + ")";
@@ -243,8 +254,9 @@ int Main(const std::vector<int>& sizes_hidden, const std::vector<int>& sizes_poi
   }
   std::ostringstream csv;
   csv << "problem,num_hidden,num_points,setting,minimizer,strategy_or_direction,linear_solver,"
-         "dense_linear_algebra_library,jacobian,num_threads,iterations,warm_start_s,refine_s,"
-         "total_s,total_min_s,total_max_s,s_per_iteration,x_gauss_newton_algebra,final_cost,"
+         "dense_linear_algebra_library,preconditioner,jacobian,whitened,num_threads,iterations,"
+         "linear_solver_iterations,warm_start_s,refine_s,total_s,total_min_s,total_max_s,"
+         "s_per_iteration,x_gauss_newton_algebra,final_cost,"
          "accuracy,accuracy_kind,peak_rss_mb\n";
   for (int num_hidden : sizes_hidden) {
     for (int num_points : sizes_points) {
@@ -253,8 +265,9 @@ int Main(const std::vector<int>& sizes_hidden, const std::vector<int>& sizes_poi
                 << " points\n\nDense algebra of one Gauss-Newton step on this machine (dsyrk "
                    "J^T J + dpotrf): "
                 << std::setprecision(3) << algebra << " s\n\n"
-                << "| setting | iterations | warm start + PI s | refine s | total s (min-max) | "
-                   "s/iteration | x GN algebra | final cost | accuracy | peak RSS MB |\n"
+                << "| setting | iterations (linear) | warm start + PI s | refine s | "
+                   "total s (min-max) | s/iteration | x GN algebra | final cost | accuracy | "
+                   "peak RSS MB |\n"
                 << "|---|---|---|---|---|---|---|---|---|---|\n";
       for (size_t index = 0; index < settings.size(); ++index) {
         const std::string& setting = settings[index];
@@ -266,19 +279,20 @@ int Main(const std::vector<int>& sizes_hidden, const std::vector<int>& sizes_poi
                     << " | | | | | | | | |\n";
           continue;
         }
-        std::vector<double> warm, refine, total, peak;
+        std::vector<double> warm, refine, total, peak, per_iterations;
         for (const auto& m : runs) {
+          per_iterations.push_back(m.per_iteration);
           warm.push_back(m.warm);
           refine.push_back(m.refine);
           total.push_back(m.total);
           peak.push_back(m.peak_mb);
         }
         const Measurement& m = runs[0];
-        const double per_iteration = m.iterations > 0 ? internal::Median(refine) / m.iterations : 0;
+        const double per_iteration = internal::Median(per_iterations);
         const double lo = *std::min_element(total.begin(), total.end());
         const double hi = *std::max_element(total.begin(), total.end());
         std::cout << std::setprecision(3) << "| `" << Describe(setting) << "` | " << m.iterations
-                  << " | " << internal::Median(warm) << " | " << internal::Median(refine) << " | " << internal::Median(total)
+                  << " (" << m.linear_iterations << ") | " << internal::Median(warm) << " | " << internal::Median(refine) << " | " << internal::Median(total)
                   << " (" << lo << "-" << hi << ") | " << per_iteration << " | "
                   << per_iteration / algebra << " | " << m.final_cost << " | " << m.accuracy
                   << (m.relative_value_error ? " (rel. V error)" : " (max residual)") << " | "
@@ -296,8 +310,10 @@ int Main(const std::vector<int>& sizes_hidden, const std::vector<int>& sizes_poi
             << "," << Lower(ceres::LinearSolverTypeToString(c.linear_solver_type)) << ","
             << Lower(ceres::DenseLinearAlgebraLibraryTypeToString(
                    c.dense_linear_algebra_library_type))
-            << "," << JacobianTypeToString(resolved[index].jacobian) << "," << c.num_threads << ",";
-        csv << m.iterations << "," << internal::Median(warm) << "," << internal::Median(refine) << ","
+            << "," << Lower(ceres::PreconditionerTypeToString(c.preconditioner_type)) << ","
+            << JacobianTypeToString(resolved[index].jacobian) << ","
+            << (resolved[index].whiten ? "true" : "false") << "," << c.num_threads << ",";
+        csv << m.iterations << "," << m.linear_iterations << "," << internal::Median(warm) << "," << internal::Median(refine) << ","
             << internal::Median(total) << "," << lo << "," << hi << "," << per_iteration << ","
             << per_iteration / algebra << "," << m.final_cost << "," << m.accuracy << ","
             << (m.relative_value_error ? "relative_value_error" : "max_residual") << ","

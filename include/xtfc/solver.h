@@ -114,6 +114,7 @@ struct SolverSummary {
   int num_hidden = 0;
   int policy_iterations = 0;  // accepted policy-iteration steps
   int iterations = 0;         // Ceres iterations of Step 2 (0 when it was skipped)
+  bool refined = false;       // Step 2 ran (Solve skips it once the residual tolerance is met)
   bool whitened = false;      // Step 2 ran in whitened coordinates
   double warm_start_seconds = 0;
   double policy_iteration_seconds = 0;
@@ -463,7 +464,12 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
   summary->initial_cost = cost;
   summary->final_cost = cost;
 
-  if (options.ceres.max_num_iterations > 0) {
+  if (options.ceres.max_num_iterations > 0 && options.residual_tolerance > 0 &&
+      cost <= converged) {
+    // Ceres would stop at its iteration 0; setting it up costs a Jacobian evaluation and Ceres'
+    // own M x N matrix (4.8 s at 3000 x 25000), for nothing.
+    summary->refinement_note = "the residual tolerance was met before the refinement";
+  } else if (options.ceres.max_num_iterations > 0) {
     const internal::Stopwatch refine;
     if (options.whiten && whitening.size() == 0 &&
         !ComputeWhitening(set, law, options.regularization, options.ceres.min_lm_diagonal,
@@ -472,6 +478,7 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
     }
     // Ceres allocates its own Jacobian; the QR buffer is no longer needed.
     workspace = Eigen::MatrixXd();
+    summary->refined = true;
     if (!Refine(set, law, options, model, summary, &whitening)) return false;
     summary->refine_seconds = refine.Seconds();
   }
