@@ -6,6 +6,7 @@
 //   value_model.h  V(x) = eta(x) - eta(0) [- grad eta(0) . x], the ELM free function
 //   sampling.h     collocation and validation points
 //   hjb_residual.h the per-point Ceres residual blocks (autodiff and structured)
+//   whitening.h    the same blocks on whitened coordinates beta = S^-1 R^-1 gamma
 //   lqr.h          the Riccati equation of the linearisation
 //   model_io.h     saving and loading a trained model (JSON)
 //   solver.h       SolverOptions, SolverSummary, Solve() and its steps
@@ -28,5 +29,6 @@
 #include "xtfc/solver.h"
 #include "xtfc/validation.h"
 #include "xtfc/value_model.h"
+#include "xtfc/whitening.h"
 
 #endif  // XTFC_XTFC_H_
