@@ -300,9 +300,11 @@ std::string TrajectoriesCsv(const RunRecord& r) {
 
 std::string LossHistoryCsv(const SolverSummary& s) {
   std::ostringstream out;
-  out << std::setprecision(17) << "iteration,cost,gradient_norm,seconds\n";
+  out << std::setprecision(17)
+      << "iteration,cost,gradient_norm,seconds,iteration_seconds,linear_solver_iterations\n";
   for (const auto& h : s.history) {
-    out << h.iteration << "," << h.cost << "," << h.gradient_norm << "," << h.seconds << "\n";
+    out << h.iteration << "," << h.cost << "," << h.gradient_norm << "," << h.seconds << ","
+        << h.iteration_seconds << "," << h.linear_solver_iterations << "\n";
   }
   return out.str();
 }
@@ -672,6 +674,8 @@ int Report(const RunRecord& r) {
         << "  cost               " << s.initial_cost << " -> " << s.final_cost << " ("
         << Lower(ceres::TerminationTypeToString(s.ceres.termination_type)) << ")\n";
     if (!s.refinement_note.empty()) out << "  note               " << s.refinement_note << "\n";
+    // Where Ceres' time went (linear solver, residuals, Jacobians), for comparing settings.
+    VLOG(1) << s.ceres.FullReport();
   }
   out << "  total              " << s.total_seconds << " s\n";
   out << "validation on " << v.points << " held-out points\n";

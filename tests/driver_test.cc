@@ -4,6 +4,7 @@
 
 #include <cstdlib>
 #include <filesystem>
+#include <limits>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -95,13 +96,50 @@ TEST_F(DriverTest, DoubleIntegratorDefaultsWriteEveryOutput) {
   }
 
   const std::string history = Slurp(out / "loss_history.csv");
-  EXPECT_EQ(history.rfind("iteration,cost,gradient_norm,seconds\n", 0), 0u);
+  // Ceres was skipped (see above): the header alone.
+  EXPECT_EQ(history,
+            "iteration,cost,gradient_norm,seconds,iteration_seconds,linear_solver_iterations\n");
   const std::string grid = Slurp(out / "value_grid.csv");
   EXPECT_EQ(grid.rfind("x1,x2,V,V_exact,abs_error,residual\n", 0), 0u);
   EXPECT_EQ(std::count(grid.begin(), grid.end(), '\n'), 101 * 101 + 1);
   EXPECT_TRUE(fs::exists(out / "trajectories.csv"));
   // Nothing but the four files: no temporaries left behind.
   EXPECT_EQ(std::distance(fs::directory_iterator(out), fs::directory_iterator()), 4);
+}
+
+// One row per Ceres iteration, with that iteration's own time and CG iterations.
+TEST_F(DriverTest, LossHistoryRecordsEachIteration) {
+  const fs::path out = dir_ / "run";
+  const Result r = Run(XTFC_DOUBLE_INTEGRATOR, "--policy_iterations=0 --linear_solver=cgnr "
+                                               "--output_dir=" + out.string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(Slurp(out / "summary.json"));
+  const int iterations = j["solver"]["iterations"].get<int>();
+  ASSERT_GE(iterations, 1);
+  std::istringstream history(Slurp(out / "loss_history.csv"));
+  std::string line;
+  std::getline(history, line);
+  EXPECT_EQ(line, "iteration,cost,gradient_norm,seconds,iteration_seconds,linear_solver_iterations");
+  int rows = 0;
+  double previous_cost = std::numeric_limits<double>::infinity();
+  while (std::getline(history, line)) {
+    std::vector<double> v;
+    std::istringstream fields(line);
+    for (std::string field; std::getline(fields, field, ',');) v.push_back(std::stod(field));
+    ASSERT_EQ(v.size(), 6u) << line;
+    EXPECT_EQ(v[0], rows);
+    EXPECT_LE(v[1], previous_cost);  // the cost of the last accepted point
+    previous_cost = v[1];
+    EXPECT_GE(v[4], 0.0);
+    EXPECT_LE(v[4], v[3] + 1e-9);  // one iteration takes no longer than all so far
+    if (rows == 0) {
+      EXPECT_EQ(v[5], 0);
+    } else {
+      EXPECT_GE(v[5], 1);  // CGNR took at least one CG step
+    }
+    ++rows;
+  }
+  EXPECT_EQ(rows, iterations + 1);
 }
 
 TEST_F(DriverTest, NonlinearDefaultsReachTheTargets) {

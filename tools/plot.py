@@ -153,7 +153,8 @@ def load_inputs(directory, summary):
     # The state and control columns are checked against summary.json; say so when they differ.
     hint = f" (summary.json has num_states = {n}, num_controls = {m})"
     inputs["loss"] = read_table(os.path.join(directory, "loss_history.csv"),
-                                ["iteration", "cost", "gradient_norm", "seconds"])
+                                ["iteration", "cost", "gradient_norm", "seconds",
+                                 "iteration_seconds", "linear_solver_iterations"])
     # A non-finite learned value or residual is written as an empty field, so every derived
     # column may be empty, not only V_exact/abs_error.
     inputs["grid"] = read_table(os.path.join(directory, "value_grid.csv"),
