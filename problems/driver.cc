@@ -53,6 +53,10 @@ DEFINE_string(jacobian, xtfc::JacobianTypeToString(kDefaults.jacobian), "Residua
                                       "autodiff (DynamicAutoDiffCostFunction).");
 DEFINE_bool(whiten, kDefaults.whiten, "Refine in whitened coordinates beta = S^-1 R^-1 gamma "
                                      "(false: refine beta; then use --linear_solver=dense_qr).");
+DEFINE_double(whitening_floor, kDefaults.whitening_floor,
+              "Damping floor of the whitening relative to unit columns, in [0, 1): Jacobian "
+              "directions below sqrt of it are damped in gamma (0: the policy-iteration floor, "
+              "--min_lm_diagonal).");
 DEFINE_string(minimizer, "trust_region", "Ceres minimizer: trust_region or line_search.");
 DEFINE_string(trust_region_strategy, "levenberg_marquardt",
               "Ceres trust region strategy: levenberg_marquardt or dogleg.");
@@ -475,6 +479,7 @@ bool OptionsFromFlags(SolverOptions* options, std::string* error) {
   options->regularization = FLAGS_regularization;
   options->residual_tolerance = FLAGS_residual_tolerance;
   options->whiten = FLAGS_whiten;
+  options->whitening_floor = FLAGS_whitening_floor;
   if (!StringToJacobianType(FLAGS_jacobian, &options->jacobian)) {
     *error = BadChoice("jacobian", FLAGS_jacobian, "structured, autodiff");
     return false;

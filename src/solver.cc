@@ -28,6 +28,12 @@ SolverOptions::SolverOptions() {
   // Near-exact Gauss-Newton steps from CGNR: at 1000 x 25000, eta = 1e-6 left every LM step
   // 1e4 short of the Gauss-Newton decrease, 1e-10 took 20 CG iterations, 1e-14 24.
   ceres.eta = 1e-10;
+  // With the whitening floor (SolverOptions::whitening_floor) a CGNR step converges in ~3 CG
+  // iterations while the residual has parts in the resolved directions; once it sits in the
+  // floor-damped band, CG creeps (500 iterations, 13 s at 1000 x 25000, for one step). Twenty
+  // iterations get most of that step's decrease; the next LM iteration, with a fresh Jacobian,
+  // makes better use of the time than the rest of the CG run would.
+  ceres.max_linear_solver_iterations = 20;
   // The cost keeps falling slowly for ever on these ill-conditioned problems; past ~30
   // iterations the validation error no longer moves.
   ceres.max_num_iterations = 30;
@@ -81,6 +87,13 @@ bool SolverOptions::IsValid(std::string* error) const {
       !CheckTolerance("function_tolerance", ceres.function_tolerance, error) ||
       !CheckTolerance("gradient_tolerance", ceres.gradient_tolerance, error) ||
       !CheckTolerance("parameter_tolerance", ceres.parameter_tolerance, error)) {
+    return false;
+  }
+  if (!CheckTolerance("whitening_floor", whitening_floor, error)) return false;
+  if (!std::isfinite(whitening_floor) || whitening_floor >= 1) {
+    std::ostringstream out;
+    out << "whitening_floor must be below 1 (relative to unit columns), got " << whitening_floor;
+    *error = out.str();
     return false;
   }
   if (!std::isfinite(regularization) || !std::isfinite(warm_start_regularization)) {
@@ -171,6 +184,7 @@ bool RegularizedLeastSquares(Eigen::MatrixXd* stacked, const Eigen::VectorXd& b,
     // dgels leaves R in the upper triangle of the first cols rows.
     factor->r = stacked->topRows(cols).triangularView<Eigen::Upper>();
     factor->scale = scale;
+    factor->floor = floor;
   }
   if (!x->allFinite()) {
     *error = "least squares solution is not finite; raise the regularization";

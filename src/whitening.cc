@@ -1,7 +1,9 @@
 #include "xtfc/whitening.h"
 
 #include <atomic>
+#include <algorithm>
 #include <cmath>
+#include <vector>
 
 extern "C" {
 // BLAS: triangular matrix-vector product and solve; triangular solve with many right-hand sides.
@@ -12,6 +14,9 @@ void dtrsv_(const char* uplo, const char* trans, const char* diag, const int* n,
 void dtrsm_(const char* side, const char* uplo, const char* trans, const char* diag, const int* m,
             const int* n, const double* alpha, const double* a, const int* lda, double* b,
             const int* ldb);
+// LAPACK: QR of [A; B], A upper triangular, B with an upper trapezoidal top of l rows.
+void dtpqrt_(const int* m, const int* n, const int* l, const int* nb, double* a, const int* lda,
+             double* b, const int* ldb, double* t, const int* ldt, double* work, int* info);
 }
 
 namespace xtfc {
@@ -54,6 +59,27 @@ void Whitening::WhitenRows(int rows, double* block) const {
   }
   const double one = 1.0;
   dtrsm_("L", "U", "T", "N", &n, &rows, &one, r.data(), &n, block, &n);
+}
+
+bool Whitening::RaiseFloor(double target) {
+  if (!std::isfinite(target)) return false;
+  if (!(target > floor)) return true;
+  const int n = size();
+  if (n == 0) {
+    floor = target;
+    return true;
+  }
+  Eigen::MatrixXd a = r.triangularView<Eigen::Upper>();
+  Eigen::MatrixXd b = Eigen::MatrixXd::Identity(n, n) * std::sqrt(target - floor);
+  const int nb = std::min(n, 64);
+  Eigen::MatrixXd t(nb, n);
+  std::vector<double> work(static_cast<size_t>(nb) * n);
+  int info = 0;
+  dtpqrt_(&n, &n, &n, &nb, a.data(), &n, b.data(), &n, t.data(), &nb, work.data(), &info);
+  if (info != 0 || !a.allFinite()) return false;
+  r = a.triangularView<Eigen::Upper>();
+  floor = target;
+  return true;
 }
 
 namespace internal {

@@ -62,6 +62,60 @@ TEST(Whitening, RejectsSingularOrMismatchedFactors) {
   EXPECT_FALSE(Whitening().IsValid());
 }
 
+// R^T R gains (target - floor) I, R stays upper triangular, and the maps stay consistent.
+TEST(Whitening, RaiseFloorAddsToTheGramMatrix) {
+  const int n = 9;
+  Whitening w = RandomWhitening(n, 11);
+  w.floor = 0.05;
+  w.r(6, 2) = 5.0;  // below the diagonal: ignored
+  const Eigen::MatrixXd r = w.r.triangularView<Eigen::Upper>();
+  Whitening raised = w;
+  ASSERT_TRUE(raised.RaiseFloor(0.25));
+  EXPECT_EQ(raised.floor, 0.25);
+  EXPECT_EQ(raised.scale, w.scale);
+  EXPECT_TRUE(raised.IsValid());
+  EXPECT_EQ(Eigen::MatrixXd(raised.r.triangularView<Eigen::StrictlyLower>()).norm(), 0.0);
+  const Eigen::MatrixXd expected =
+      r.transpose() * r + (0.25 - 0.05) * Eigen::MatrixXd::Identity(n, n);
+  EXPECT_LT((raised.r.transpose() * raised.r - expected).norm(), 1e-13 * expected.norm());
+  const Eigen::VectorXd gamma = Eigen::VectorXd::LinSpaced(n, -2.0, 1.0);
+  EXPECT_LT((raised.ToGamma(raised.ToBeta(gamma)) - gamma).norm(), 1e-13);
+
+  // Not above the current floor: unchanged.
+  Whitening same = raised;
+  ASSERT_TRUE(same.RaiseFloor(0.1));
+  ASSERT_TRUE(same.RaiseFloor(0.25));
+  EXPECT_EQ(same.r, raised.r);
+  EXPECT_EQ(same.floor, 0.25);
+  // Not a number: refused, unchanged.
+  EXPECT_FALSE(same.RaiseFloor(std::nan("")));
+  EXPECT_FALSE(same.RaiseFloor(INFINITY));
+  EXPECT_EQ(same.r, raised.r);
+  EXPECT_EQ(same.floor, 0.25);
+}
+
+// The QR of a policy-iteration step records its floor, and the refinement raises it to
+// SolverOptions::whitening_floor.
+TEST(Whitening, FactorRecordsItsFloor) {
+  const Nonlinear problem;
+  const ValueModel model = testing::RandomModel(problem, 12, 7);
+  const CollocationSet<2, 1> set(problem, model, testing::RandomPoints(problem, 300, 8));
+  const ControlLaw<1> law = MakeControlLaw(problem);
+  Whitening whitening;
+  std::string error;
+  ASSERT_TRUE(ComputeWhitening(set, law, 0.0, 1e-28, model, &whitening, &error)) << error;
+  EXPECT_EQ(whitening.floor, 1e-28);
+  Whitening raised = whitening;
+  ASSERT_TRUE(raised.RaiseFloor(1e-6));
+  // The same as a QR made with that floor in the first place.
+  Whitening direct;
+  ASSERT_TRUE(ComputeWhitening(set, law, 0.0, 1e-6, model, &direct, &error)) << error;
+  const Eigen::MatrixXd a = raised.r.triangularView<Eigen::Upper>();
+  const Eigen::MatrixXd b = direct.r.triangularView<Eigen::Upper>();
+  // R is unique up to the signs of its rows; compare the Gram matrices.
+  EXPECT_LT((a.transpose() * a - b.transpose() * b).norm(), 1e-12 * (b.transpose() * b).norm());
+}
+
 // The whitened residual blocks against the raw ones, on more points than one chunk (so that a
 // chunk boundary and a partial last chunk are crossed), for both raw Jacobians.
 class WhitenedHjbTest : public ::testing::TestWithParam<JacobianType> {};
@@ -168,8 +222,16 @@ TEST(WhitenedHjb, TwoThreadsAgreeWithOne) {
   EXPECT_TRUE(summary.whitened);
   options.ceres.num_threads = 2;
   ASSERT_TRUE(Solve(problem, options, &two, &summary)) << summary.message;
-  // Equal up to the order in which Ceres sums the cost over threads.
-  EXPECT_LT((one.beta() - two.beta()).norm(), 1e-8 * one.beta().norm());
+  // Equal up to the order in which Ceres sums the cost over threads. That rounding is amplified
+  // in beta's poorly determined directions (measured 2.5e-8 relative), which V hardly sees
+  // (measured 6e-11 on V up to ~30).
+  EXPECT_LT((one.beta() - two.beta()).norm(), 1e-6 * one.beta().norm());
+  std::mt19937 random(3);
+  std::uniform_real_distribution<double> uniform(-1, 1);
+  for (int k = 0; k < 200; ++k) {
+    const double x[3] = {uniform(random), uniform(random), uniform(random)};
+    EXPECT_NEAR(one.Value(x), two.Value(x), 1e-9);
+  }
 }
 
 }  // namespace

@@ -90,6 +90,11 @@ struct SolverOptions {
   // to refine beta itself; then use ceres.linear_solver_type = DENSE_QR, as the raw normal
   // equations square a condition number of ~1e12 and fail.
   bool whiten = true;
+  // The whitening's damping floor relative to unit columns (Whitening::RaiseFloor): directions
+  // of the Jacobian with singular values below sqrt(whitening_floor) of its column norms are
+  // damped to near zero in gamma, where CG leaves them alone. 1e-22 lets CGNR take ~3 CG iterations per step at 1000 and 3000
+  // neurons (against ~20 and ~120 at the policy-iteration floor, 1e-32); 0 keeps that floor.
+  double whitening_floor = 1e-22;
   ceres::Solver::Options ceres;
   // Refinement is skipped when ceres.max_num_iterations is 0.
 
@@ -345,6 +350,10 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
       factors = *whitening;
     } else if (!ComputeWhitening(set, law, options.regularization, options.ceres.min_lm_diagonal,
                                  *model, &factors, &summary->message)) {
+      return false;
+    }
+    if (!factors.RaiseFloor(options.whitening_floor)) {
+      summary->message = "whitening: LAPACK dtpqrt failed raising the floor";
       return false;
     }
     whitened = std::make_unique<WhitenedHjb<n, m>>(&set, model, &law, std::move(factors),

@@ -51,10 +51,12 @@
 namespace xtfc {
 
 // beta = S^-1 R^-1 gamma. r is N x N upper triangular (what lies below the diagonal is
-// ignored), scale holds the N positive column scales S.
+// ignored), scale holds the N positive column scales S. floor is the damping the factor was made
+// with, relative to unit columns: R^T R = S^-1 J0^T J0 S^-1 + floor I (+ the Tikhonov term).
 struct Whitening {
   Eigen::VectorXd scale;
   Eigen::MatrixXd r;
+  double floor = 0;
 
   int size() const { return static_cast<int>(scale.size()); }
   // True when r is square, matches scale, and r's diagonal and scale are finite and non-zero.
@@ -63,6 +65,17 @@ struct Whitening {
   Eigen::VectorXd ToGamma(const Eigen::VectorXd& beta) const;
   // Replaces each of the rows x N row-major rows j of *block by j S^-1 R^-1 (one dtrsm).
   void WhitenRows(int rows, double* block) const;
+  // Raises floor to target (no-op if it is not larger): R becomes the R factor of
+  // [R; sqrt(target - floor) I], one O(N^3) LAPACK dtpqrt, no pass over the M x N Jacobian.
+  // False (and *this unchanged) if target is not finite or LAPACK fails.
+  //
+  // Why: the Jacobian's numerically null directions (singular values below ~1e-11 of its largest
+  // after column scaling) carry only rounding noise, which R^-1 amplifies by up to 1e16 at a
+  // floor of 1e-32. The whitened Jacobian's spectrum then spreads over [0.2, 2.8] (1000 neurons;
+  // more at 3000) and CG needs ~20 (~120) iterations per step. A floor near 1e-22 bounds the
+  // amplification by 1e11, leaves the resolved directions at ~1 and the null ones at ~0, and CG
+  // converges in ~3 (see README, "Whitened coordinates").
+  bool RaiseFloor(double target);
 };
 
 // Points per whitened-row chunk: one dtrsm per chunk runs at the speed of one over all points
