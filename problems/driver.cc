@@ -54,9 +54,9 @@ DEFINE_string(jacobian, xtfc::JacobianTypeToString(kDefaults.jacobian), "Residua
 DEFINE_bool(whiten, kDefaults.whiten, "Refine in whitened coordinates beta = S^-1 R^-1 gamma "
                                      "(false: refine beta; then use --linear_solver=dense_qr).");
 DEFINE_double(whitening_floor, kDefaults.whitening_floor,
-              "Damping floor of the whitening relative to unit columns, in [0, 1): Jacobian "
-              "directions below sqrt of it are damped in gamma (0: the policy-iteration floor, "
-              "--min_lm_diagonal).");
+              "With --linear_solver=cgnr, the damping floor of the whitening relative to unit "
+              "columns, in [0, 1): Jacobian directions below sqrt of it are damped in gamma "
+              "(0: the policy-iteration floor, --min_lm_diagonal). Direct solvers ignore it.");
 DEFINE_string(minimizer, "trust_region", "Ceres minimizer: trust_region or line_search.");
 DEFINE_string(trust_region_strategy, "levenberg_marquardt",
               "Ceres trust region strategy: levenberg_marquardt or dogleg.");
@@ -253,6 +253,7 @@ std::string SummaryJson(const RunRecord& r) {
        Lower(ceres::PreconditionerTypeToString(r.options.ceres.preconditioner_type))},
       {"jacobian", JacobianTypeToString(r.options.jacobian)},
       {"whitened", s.whitened},
+      {"whitening_floor", NumberOrNull(s.whitened, s.whitening_floor)},
       {"num_points", s.num_points},
       {"num_hidden", s.num_hidden}};
   j["validation"] = {

@@ -78,6 +78,7 @@ TEST_F(DriverTest, DoubleIntegratorDefaultsWriteEveryOutput) {
   // Policy iteration met the residual tolerance, so Ceres was not run (nor whitened).
   EXPECT_EQ(j["solver"]["termination"], "converged_before_refinement");
   EXPECT_FALSE(j["solver"]["whitened"].get<bool>());
+  EXPECT_TRUE(j["solver"]["whitening_floor"].is_null());
   EXPECT_TRUE(j["settings"]["whiten"].get<bool>());
   EXPECT_EQ(j["solver"]["jacobian"], "structured");
   EXPECT_TRUE(j["stability"]["stabilising"].get<bool>());
@@ -108,7 +109,7 @@ TEST_F(DriverTest, DoubleIntegratorDefaultsWriteEveryOutput) {
 }
 
 // One row per Ceres iteration, with that iteration's own time and CG iterations.
-TEST_F(DriverTest, LossHistoryRecordsEachIteration) {
+TEST_F(DriverTest, CgnrRefinementRecordsHistoryAndWhiteningFloor) {
   const fs::path out = dir_ / "run";
   const Result r = Run(XTFC_DOUBLE_INTEGRATOR, "--policy_iterations=0 --linear_solver=cgnr "
                                                "--output_dir=" + out.string());
@@ -116,6 +117,9 @@ TEST_F(DriverTest, LossHistoryRecordsEachIteration) {
   const nlohmann::json j = nlohmann::json::parse(Slurp(out / "summary.json"));
   const int iterations = j["solver"]["iterations"].get<int>();
   ASSERT_GE(iterations, 1);
+  // CGNR runs on the whitening raised to --whitening_floor.
+  EXPECT_TRUE(j["solver"]["whitened"].get<bool>());
+  EXPECT_EQ(j["solver"]["whitening_floor"].get<double>(), xtfc::SolverOptions().whitening_floor);
   std::istringstream history(Slurp(out / "loss_history.csv"));
   std::string line;
   std::getline(history, line);
@@ -140,6 +144,14 @@ TEST_F(DriverTest, LossHistoryRecordsEachIteration) {
     ++rows;
   }
   EXPECT_EQ(rows, iterations + 1);
+
+  // A direct solver keeps the policy-iteration floor (--min_lm_diagonal).
+  const Result direct = Run(XTFC_DOUBLE_INTEGRATOR, "--policy_iterations=0 --output_dir=" +
+                                                        (dir_ / "direct").string());
+  ASSERT_EQ(direct.code, 0) << direct.err;
+  const nlohmann::json d = nlohmann::json::parse(Slurp(dir_ / "direct" / "summary.json"));
+  EXPECT_EQ(d["solver"]["whitening_floor"].get<double>(),
+            xtfc::SolverOptions().ceres.min_lm_diagonal);
 }
 
 TEST_F(DriverTest, NonlinearDefaultsReachTheTargets) {

@@ -90,10 +90,11 @@ struct SolverOptions {
   // to refine beta itself; then use ceres.linear_solver_type = DENSE_QR, as the raw normal
   // equations square a condition number of ~1e12 and fail.
   bool whiten = true;
-  // The whitening's damping floor relative to unit columns (Whitening::RaiseFloor): directions
-  // of the Jacobian with singular values below sqrt(whitening_floor) of its column norms are
-  // damped to near zero in gamma, where CG leaves them alone. 1e-22 lets CGNR take ~3 CG iterations per step at 1000 and 3000
-  // neurons (against ~20 and ~120 at the policy-iteration floor, 1e-32); 0 keeps that floor.
+  // With CGNR, the whitening's damping floor relative to unit columns (Whitening::RaiseFloor):
+  // directions of the Jacobian with singular values below sqrt(whitening_floor) of its column
+  // norms are damped to near zero in gamma, where CG leaves them alone. 1e-22 lets CGNR take ~3
+  // CG iterations per step at 1000 and 3000 neurons (against ~20 and ~120 at the
+  // policy-iteration floor, 1e-32); 0 keeps that floor. Direct linear solvers ignore it.
   double whitening_floor = 1e-22;
   ceres::Solver::Options ceres;
   // Refinement is skipped when ceres.max_num_iterations is 0.
@@ -121,6 +122,7 @@ struct SolverSummary {
   int iterations = 0;         // Ceres iterations of Step 2 (0 when it was skipped)
   bool refined = false;       // Step 2 ran (Solve skips it once the residual tolerance is met)
   bool whitened = false;      // Step 2 ran in whitened coordinates
+  double whitening_floor = 0;  // the floor of that whitening (SolverOptions::whitening_floor)
   double warm_start_seconds = 0;
   double policy_iteration_seconds = 0;
   double refine_seconds = 0;
@@ -352,10 +354,15 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
                                  *model, &factors, &summary->message)) {
       return false;
     }
-    if (!factors.RaiseFloor(options.whitening_floor)) {
+    // The floor is for CG's spectrum; direct solvers do better without it (pendulum: max
+    // residual 0.29 against 0.21, with 30 LM iterations against 22).
+    const bool iterative = options.ceres.minimizer_type == ceres::TRUST_REGION &&
+                           options.ceres.linear_solver_type == ceres::CGNR;
+    if (iterative && !factors.RaiseFloor(options.whitening_floor)) {
       summary->message = "whitening: LAPACK dtpqrt failed raising the floor";
       return false;
     }
+    summary->whitening_floor = factors.floor;
     whitened = std::make_unique<WhitenedHjb<n, m>>(&set, model, &law, std::move(factors),
                                                    options.jacobian);
   }
