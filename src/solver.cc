@@ -49,10 +49,15 @@ SolverOptions::SolverOptions() {
   // scaling) and V* sits in its small singular directions: any damping above ~1e-20 of the
   // unit diagonal caps max |V - V*| near 1e-8 (Ceres' 1e-6 floor, and dogleg's fixed mu = 1e-8
   // times it, were measured doing so). Clamping the diagonal to 1e-32 makes LM and dogleg take
-  // Gauss-Newton steps, safeguarded still by the trust region's accept/reject test: repeated
-  // rejections shrink the radius fast enough to restore damping within ~15 tries.
+  // Gauss-Newton steps, safeguarded still by the trust region's accept/reject test: each
+  // rejection divides the radius by 2, 4, 8, ..., so the damping 1e-32 / radius reaches the
+  // Jacobian's unit scale after ~15 rejections and overwhelms it after ~18.
   ceres.min_lm_diagonal = 1e-32;
   ceres.max_lm_diagonal = 1e-32;
+  // Ceres' own 1e-32 ended the solve at that 15th rejection, just before the damping could act:
+  // from the quadratic warm start without policy iteration LM never moved (detumbling: cost 0.63
+  // after 15 rejected steps). At 1e-50 it converges (60 iterations, max abs(V - V*) 1.8e-8).
+  ceres.min_trust_region_radius = 1e-50;
   ceres.logging_type = ceres::SILENT;
   ceres.num_threads = 1;
 }

@@ -2,7 +2,9 @@
 // validation grid (101 x 101 over the domain, never used for training).
 #include "xtfc/solver.h"
 
+#include <algorithm>
 #include <cmath>
+#include <random>
 
 #include "tests/test_problems.h"
 
@@ -226,6 +228,36 @@ TEST(Solve, RegularizationEntersTheCost) {
   EXPECT_NEAR(summary.final_cost, with, 1e-12 * with);
   EXPECT_GT(with - internal::HjbCost(set, model, MakeControlLaw(problem), 0.0),
             0.4e-6 * model.beta().squaredNorm());
+}
+
+// From a poor start (the quadratic guess, no policy iteration) the first Gauss-Newton steps are
+// rejected; the trust region must be allowed to shrink until its damping acts. With Ceres' own
+// min_trust_region_radius (1e-32) LM stopped after 15 rejections with the cost unchanged (0.63)
+// and max abs(V - V*) = 48; measured now: 52 iterations, 5.5e-6.
+TEST(Solve, LevenbergMarquardtRecoversFromAPoorStart) {
+  const Detumbling problem;
+  SolverOptions options;
+  options.model.num_hidden = 150;
+  options.num_points = 1000;
+  options.warm_start = WarmStart::kQuadratic;
+  options.policy_iterations = 0;
+  options.ceres.max_num_iterations = 100;
+  ValueModel model;
+  SolverSummary summary;
+  ASSERT_TRUE(Solve(problem, options, &model, &summary)) << summary.message;
+  EXPECT_GT(summary.iterations, 15);
+  EXPECT_LT(summary.final_cost, 1e-8 * summary.initial_cost);
+  std::mt19937 random(5);
+  std::uniform_real_distribution<double> uniform(-1, 1);
+  double worst = 0, scale = 0;
+  for (int k = 0; k < 2000; ++k) {
+    const double x[3] = {uniform(random), uniform(random), uniform(random)};
+    double exact = 0;
+    ASSERT_TRUE(problem.ExactValue(x, &exact));
+    worst = std::max(worst, std::abs(model.Value(x) - exact));
+    scale = std::max(scale, std::abs(exact));
+  }
+  EXPECT_LT(worst, 1e-5 * scale);
 }
 
 TEST(Solve, RejectsBadOptionsAndProblems) {
