@@ -26,8 +26,10 @@ SolverOptions::SolverOptions() {
   // For CGNR: Jacobi preconditioning would, with beta one parameter block, form the whole N x N
   // J^T J in Ceres' scalar loops; whitening already is the preconditioner.
   ceres.preconditioner_type = ceres::IDENTITY;
-  // Near-exact Gauss-Newton steps from CGNR: at 1000 x 25000, eta = 1e-6 left every LM step
-  // 1e4 short of the Gauss-Newton decrease, 1e-10 took 20 CG iterations, 1e-14 24.
+  // Near-exact Gauss-Newton steps from CGNR. Before the whitening floor, at 1000 x 25000, eta =
+  // 1e-6 left every LM step 1e4 short of the Gauss-Newton decrease, 1e-10 took 20 CG iterations
+  // and 1e-14 24. With the floor, CG converges in 2-3 products or runs to the cap below, for any
+  // eta up to 1e-4 (measured), so the tight value costs nothing.
   ceres.eta = 1e-10;
   // With the whitening floor (SolverOptions::whitening_floor) a CGNR step converges in ~3 CG
   // iterations while the residual has parts in the resolved directions; once it sits in the
@@ -57,7 +59,8 @@ SolverOptions::SolverOptions() {
   ceres.max_lm_diagonal = 1e-32;
   // Ceres' own 1e-32 ended the solve at that 15th rejection, just before the damping could act:
   // from the quadratic warm start without policy iteration LM never moved (detumbling: cost 0.63
-  // after 15 rejected steps). At 1e-50 it converges (60 iterations, max abs(V - V*) 1.8e-8).
+  // after 15 rejected steps). At 1e-50 it converges (300 x 2000 with DENSE_NORMAL_CHOLESKY: 60
+  // iterations, max abs(V - V*) 1.8e-8).
   ceres.min_trust_region_radius = 1e-50;
   ceres.logging_type = ceres::SILENT;
   ceres.num_threads = 1;

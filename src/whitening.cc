@@ -65,6 +65,7 @@ bool Whitening::RaiseFloor(double target) {
   if (!std::isfinite(target)) return false;
   if (!(target > floor)) return true;
   const int n = size();
+  if (r.rows() != n || r.cols() != n) return false;
   if (n == 0) {
     floor = target;
     return true;

@@ -92,6 +92,11 @@ TEST(Whitening, RaiseFloorAddsToTheGramMatrix) {
   EXPECT_FALSE(same.RaiseFloor(INFINITY));
   EXPECT_EQ(same.r, raised.r);
   EXPECT_EQ(same.floor, 0.25);
+  // R not matching the scales: refused, unchanged.
+  Whitening mismatched = w;
+  mismatched.r.conservativeResize(n, n - 1);
+  EXPECT_FALSE(mismatched.RaiseFloor(1.0));
+  EXPECT_EQ(mismatched.floor, 0.05);
 }
 
 // The QR of a policy-iteration step records its floor, and the refinement raises it to

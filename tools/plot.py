@@ -91,11 +91,14 @@ def load_summary(directory):
     return summary
 
 
-def read_table(path, header, text_columns=(), optional_columns=(), header_hint=""):
+def read_table(path, header, text_columns=(), optional_columns=(), header_hint="",
+               older_headers=()):
     """Columns of a CSV with exactly this header, or None when the file does not exist.
 
     Numeric columns become float arrays with NaN for empty fields (the driver writes non-finite
     values as empty fields); only optional_columns may have them. text_columns stay strings.
+    A file with one of older_headers (what earlier versions of the drivers wrote) is read with
+    that header, so old output directories still plot.
     """
     if not os.path.exists(path):
         return None
@@ -106,7 +109,10 @@ def read_table(path, header, text_columns=(), optional_columns=(), header_hint="
         raise InputError(f"{path}: cannot read: {e}") from None
     if not records:
         raise InputError(f"{path}: empty file, expected the header '{','.join(header)}'")
-    if [name.strip() for name in records[0]] != header:
+    found = [name.strip() for name in records[0]]
+    if found != header and found in [list(h) for h in older_headers]:
+        header = found
+    if found != header:
         raise InputError(f"{path}: header is '{','.join(records[0])}', "
                          f"expected '{','.join(header)}'{header_hint}")
     values = {name: [] for name in header}
@@ -154,7 +160,8 @@ def load_inputs(directory, summary):
     hint = f" (summary.json has num_states = {n}, num_controls = {m})"
     inputs["loss"] = read_table(os.path.join(directory, "loss_history.csv"),
                                 ["iteration", "cost", "gradient_norm", "seconds",
-                                 "iteration_seconds", "linear_solver_iterations"])
+                                 "iteration_seconds", "linear_solver_iterations"],
+                                older_headers=[["iteration", "cost", "gradient_norm", "seconds"]])
     # A non-finite learned value or residual is written as an empty field, so every derived
     # column may be empty, not only V_exact/abs_error.
     inputs["grid"] = read_table(os.path.join(directory, "value_grid.csv"),

@@ -354,8 +354,8 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
                                  *model, &factors, &summary->message)) {
       return false;
     }
-    // The floor is for CG's spectrum; direct solvers do better without it (pendulum: max
-    // residual 0.29 against 0.21, with 30 LM iterations against 22).
+    // The floor is for CG's spectrum; direct solvers do better without it (pendulum, before
+    // min_trust_region_radius was lowered: max residual 0.29 against 0.21).
     const bool iterative = options.ceres.minimizer_type == ceres::TRUST_REGION &&
                            options.ceres.linear_solver_type == ceres::CGNR;
     if (iterative && !factors.RaiseFloor(options.whitening_floor)) {

@@ -67,7 +67,8 @@ struct Whitening {
   void WhitenRows(int rows, double* block) const;
   // Raises floor to target (no-op if it is not larger): R becomes the R factor of
   // [R; sqrt(target - floor) I], one O(N^3) LAPACK dtpqrt, no pass over the M x N Jacobian.
-  // False (and *this unchanged) if target is not finite or LAPACK fails.
+  // False (and *this unchanged) if target is not finite, r is not size() x size(), or LAPACK
+  // fails.
   //
   // Why: the Jacobian's numerically null directions (singular values below ~1e-11 of its largest
   // after column scaling) carry only rounding noise, which R^-1 amplifies by up to 1e16 at a
