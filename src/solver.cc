@@ -33,10 +33,13 @@ SolverOptions::SolverOptions() {
   ceres.eta = 1e-10;
   // With the whitening floor (SolverOptions::whitening_floor) a CGNR step converges in ~3 CG
   // iterations while the residual has parts in the resolved directions; once it sits in the
-  // floor-damped band, CG creeps (500 iterations, 13 s at 1000 x 25000, for one step). Twenty
-  // iterations get most of that step's decrease; the next LM iteration, with a fresh Jacobian,
-  // makes better use of the time than the rest of the CG run would.
-  ceres.max_linear_solver_iterations = 20;
+  // floor-damped band, CG creeps (500 iterations, 13 s at 1000 x 25000, for one step). A capped
+  // step still gets most of that step's decrease, and the next LM iteration, with a fresh
+  // Jacobian, makes better use of the time than the rest of the CG run would. At 1000 x 25000
+  // caps of 5, 10 and 20 lowered the cost equally fast per second (0.6 decades/s); 400 neurons
+  // need 12 products to finish their step; at 15 a capped LM iteration stays under 3x the dense
+  // algebra of a Gauss-Newton step (0.86 s against 0.29 s).
+  ceres.max_linear_solver_iterations = 15;
   // The cost keeps falling slowly for ever on these ill-conditioned problems; past ~30
   // iterations the validation error no longer moves.
   ceres.max_num_iterations = 30;
