@@ -70,7 +70,7 @@ void SetDriverDefaults(const std::string& problem) {
     SetDefault("num_points", "2000");
     // From the LQR start (exact here when Q R = k^2 I) the whitened Jacobian stays close to
     // orthonormal, so CGNR needs few products: 0.21-0.28 s in total against 0.33 s for the
-    // normal equations at 300 x 2000, and 0.54 s (0.99 s when CG reaches its cap) against 1.85 s
+    // normal equations at 300 x 2000, and 0.54 s (0.87 s when CG reaches its cap) against 1.85 s
     // per LM iteration at the paper's 1000 x 25000.
     SetDefault("linear_solver", "cgnr");
   }

@@ -20,7 +20,7 @@ SolverOptions::SolverOptions() {
   // forming them costs half a QR's flops: on the pendulum (200 x 2000) an LM iteration took 4.7
   // ms against 12 ms for DENSE_QR, with the same residual. At 1000 neurons x 25000 points CGNR
   // is faster still (see the README's tables), but far from a good start the whitening goes
-  // stale and every step runs CG to its cap (pendulum: 30 LM iterations ending at 8x the cost),
+  // stale and every step runs CG to its cap (pendulum: 30 LM iterations ending at 11x the cost),
   // so it is not the default.
   ceres.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
   // For CGNR: Jacobi preconditioning would, with beta one parameter block, form the whole N x N
