@@ -154,6 +154,17 @@ TEST_F(DriverTest, CgnrRefinementRecordsHistoryAndWhiteningFloor) {
             xtfc::SolverOptions().ceres.min_lm_diagonal);
 }
 
+// --v=1 adds Ceres' full report (where its time went) to the log.
+TEST_F(DriverTest, VerboseLogHasCeresFullReport) {
+  const Result r = Run(XTFC_DOUBLE_INTEGRATOR, "--policy_iterations=0 --v=1 --logtostderr");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.err.find("Time (in seconds)"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("Linear solver"), std::string::npos);
+  const Result quiet = Run(XTFC_DOUBLE_INTEGRATOR, "--policy_iterations=0");
+  ASSERT_EQ(quiet.code, 0) << quiet.err;
+  EXPECT_EQ(quiet.err.find("Time (in seconds)"), std::string::npos);
+}
+
 TEST_F(DriverTest, NonlinearDefaultsReachTheTargets) {
   const Result r = Run(XTFC_NONLINEAR, "--output_dir=" + (dir_ / "run").string());
   ASSERT_EQ(r.code, 0) << r.err;
