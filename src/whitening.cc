@@ -1,7 +1,7 @@
 #include "xtfc/whitening.h"
 
-#include <atomic>
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <vector>
 
