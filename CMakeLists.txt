@@ -29,6 +29,7 @@ add_library(xtfc
   src/sampling.cc
   src/simulation.cc
   src/solver.cc
+  src/trajectory_optimization.cc
   src/whitening.cc
   src/value_model.cc)
 add_library(xtfc::xtfc ALIAS xtfc)
