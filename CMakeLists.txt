@@ -30,6 +30,7 @@ add_library(xtfc
   src/simulation.cc
   src/solver.cc
   src/trajectory_optimization.cc
+  src/verification.cc
   src/whitening.cc
   src/value_model.cc)
 add_library(xtfc::xtfc ALIAS xtfc)

@@ -142,4 +142,22 @@ PointMatrix ValidationPoints(const Eigen::VectorXd& lower, const Eigen::VectorXd
   return unit;
 }
 
+PointMatrix SpreadPoints(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper, int count,
+                         uint64_t seed) {
+  const int n = static_cast<int>(lower.size());
+  CHECK_GT(count, 0);
+  CHECK_EQ(upper.size(), n);
+  // The corners (2^n, or the first `count` of them), x1 fastest.
+  const int corners = n < 30 ? std::min<long long>(count, 1LL << n) : count;
+  PointMatrix points(count, n);
+  for (int i = 0; i < corners; ++i) {
+    for (int c = 0; c < n; ++c) points(i, c) = ((i >> c) & 1) ? upper[c] : lower[c];
+  }
+  if (count > corners) {
+    points.bottomRows(count - corners) =
+        SamplePoints(Sampling::kHalton, lower, upper, count - corners, seed);
+  }
+  return points;
+}
+
 }  // namespace xtfc

@@ -94,16 +94,29 @@ class ControlLaw {
   // g(u).
   template <typename T>
   T Cost(const T* u) const {
-    using std::log;
+    using std::abs;
+    using std::log1p;
     T g = T(0.0);
     if (limits_.type == ControlLimitType::kTanh) {
       for (int k = 0; k < kNumControls; ++k) {
         const double ubar = limits_.upper[k];
-        const T ratio = u[k] / ubar;
-        // int_0^u atanh(v / a) dv = u atanh(u / a) + a / 2 log(1 - u^2 / a^2); atanh spelled
-        // through log because ceres::Jet has no atanh.
-        const T atanh_ratio = 0.5 * log((1.0 + ratio) / (1.0 - ratio));
-        g += 2.0 * r_(k, k) * ubar * (u[k] * atanh_ratio + 0.5 * ubar * log(1.0 - ratio * ratio));
+        const T y = abs(u[k] / ubar);
+        // 2 int_0^y atanh(v) dv = (1 + y) log(1 + y) + (1 - y) log(1 - y): finite up to the
+        // bound, where it is 2 log 2 (the u atanh(u) + log(1 - u^2) / 2 form is inf - inf there,
+        // and a saturated u* = -ubar tanh(p) reaches the bound in floating point). Below 1e-2
+        // the series y^2 + y^4/6 + y^6/15 + ... avoids the cancellation of the two logs.
+        T integral;
+        if (y < T(1e-2)) {
+          const T y2 = y * y;
+          integral = y2 * (1.0 + y2 * (1.0 / 6 + y2 * (1.0 / 15 + y2 * (1.0 / 28 + y2 / 45.0))));
+        } else if (y < T(1.0)) {
+          integral = (1.0 + y) * log1p(y) + (1.0 - y) * log1p(-y);
+        } else {
+          // On the bound (or past it by rounding): the limit, with no slope, since du*/dp
+          // vanishes there in floating point too.
+          integral = T(2.0 * std::log(2.0));
+        }
+        g += r_(k, k) * ubar * ubar * integral;
       }
       return g;
     }

@@ -42,6 +42,12 @@ PointMatrix SamplePoints(Sampling sampling, const Eigen::VectorXd& lower,
 PointMatrix ValidationPoints(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
                              uint64_t seed);
 
+// count points spread over the whole closed box, its corners first: the box's 2^n corners (the
+// first count of them when count < 2^n), then shifted Halton points from seed. For checks that
+// must reach the box's extremes, such as verification starts.
+PointMatrix SpreadPoints(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper, int count,
+                         uint64_t seed);
+
 // Distinct, well-mixed 64-bit seeds from one user seed (SplitMix64), so the weight draw, the
 // collocation points and the validation points never share a random stream.
 uint64_t DeriveSeed(uint64_t seed, uint64_t stream);
