@@ -75,8 +75,11 @@ struct TrajectoryOptimizerOptions {
   int num_intervals = 100;
   double step_growth = 10;
   // Refinement (every interval halved) and horizon doubling stop once J changes by at most
-  // tolerance relative; at most max_refinements and max_horizon_doublings of each.
-  double tolerance = 1e-7;
+  // tolerance relative; at most max_refinements and max_horizon_doublings of each. For smooth
+  // optimal controls RK4's error after the last halving is ~1/16 of the change; where a box
+  // limit switches on and off, u(t) has kinks and the error falls only ~4x per halving, ~1/3 of
+  // the change.
+  double tolerance = 1e-6;
   int max_refinements = 5;
   int max_horizon_doublings = 3;
   // Continuity defects |d_k|_inf at convergence, relative to max(1, |x0|_inf).
@@ -438,10 +441,12 @@ class ShootingProblem {
   static constexpr int m = Problem::kNumControls;
 
   // x and u hold the guess at the nodes of t (row-major) and get the solution.
-  // terminal_root is U with x^T P x = |U x|^2.
+  // terminal_root is U with x^T P x = |U x|^2. lambda (K x n) and mu_density ((K + 1) x 2m,
+  // the box multipliers per unit of their node's share of the time axis, which does not change
+  // when the mesh is refined) start the multipliers; missing values are 0.
   ShootingProblem(const Problem& problem, const Eigen::MatrixXd& terminal_root,
                   std::vector<double> t, std::vector<double> x, std::vector<double> u,
-                  std::vector<double> lambda)
+                  std::vector<double> lambda, std::vector<double> mu_density)
       : problem_(problem),
         law_(MakeControlLaw(problem)),
         control_(law_),
@@ -452,6 +457,13 @@ class ShootingProblem {
     for (size_t k = 0; k < t_.size(); ++k) control_.map().ToVariable(&u[k * m], &v_[k * m]);
     multipliers_.lambda = std::move(lambda);
     multipliers_.lambda.resize(num_intervals() * n, 0.0);
+    mu_density.resize((num_intervals() + 1) * 2 * m, 0.0);
+    multipliers_.mu.resize(mu_density.size());
+    for (int k = 0; k <= num_intervals(); ++k) {
+      for (int c = 0; c < 2 * m; ++c) {
+        multipliers_.mu[k * 2 * m + c] = mu_density[k * 2 * m + c] * NodeShare(k);
+      }
+    }
   }
 
   int num_intervals() const { return static_cast<int>(t_.size()) - 1; }
@@ -464,6 +476,15 @@ class ShootingProblem {
     return u;
   }
   const std::vector<double>& lambda() const { return multipliers_.lambda; }
+  std::vector<double> mu_density() const {
+    std::vector<double> density(multipliers_.mu.size());
+    for (int k = 0; k <= num_intervals(); ++k) {
+      for (int c = 0; c < 2 * m; ++c) {
+        density[k * 2 * m + c] = multipliers_.mu[k * 2 * m + c] / NodeShare(k);
+      }
+    }
+    return density;
+  }
 
   // Runs the multiplier loop; false with a reason if Ceres fails or the constraints (continuity,
   // and the box for kClip) are not met to defect_tolerance.
@@ -515,6 +536,10 @@ class ShootingProblem {
     solver.gradient_tolerance = 1e-18;
     solver.parameter_tolerance = 1e-15;
     solver.logging_type = ceres::SILENT;
+    if (VLOG_IS_ON(3)) {
+      solver.logging_type = ceres::PER_MINIMIZER_ITERATION;
+      solver.minimizer_progress_to_stdout = true;
+    }
     double growth = 1;
     SetPenalties(growth);
     double control_scale = 1;
@@ -548,7 +573,11 @@ class ShootingProblem {
       }
       const double worst = std::max(defect / defect_scale, violation / control_scale);
       if (worst <= options.defect_tolerance) return true;
-      // lambda += rho d, mu = max(0, mu + rho (violation)); a stalled decrease raises rho.
+      // An inner solve that ran out of iterations is continued with the multipliers as they
+      // are: updating them from an inexact minimiser made the defects grow (detumbling under a
+      // torque box at 800 intervals). After one that converged, lambda += rho d and
+      // mu = max(0, mu + rho (violation)); a stalled decrease then raises rho.
+      if (summary.termination_type != ceres::CONVERGENCE) continue;
       UpdateMultipliers(limits, boxed);
       if (worst > 0.25 * previous) {
         growth *= 10;
@@ -650,10 +679,16 @@ class ShootingProblem {
     multipliers_.sqrt_bound_penalty.resize(nodes);
     multipliers_.mu.resize(nodes * 2 * m, 0.0);
     for (int k = 0; k < nodes; ++k) {
-      const double before = k > 0 ? t_[k] - t_[k - 1] : 0.0;
-      const double after = k + 1 < nodes ? t_[k + 1] - t_[k] : 0.0;
-      multipliers_.sqrt_bound_penalty[k] = std::sqrt(1e3 * growth * r * 0.5 * (before + after));
+      multipliers_.sqrt_bound_penalty[k] = std::sqrt(1e3 * growth * r * NodeShare(k));
     }
+  }
+
+  // Half the steps on either side of node k.
+  double NodeShare(int k) const {
+    const int nodes = num_intervals() + 1;
+    const double before = k > 0 ? t_[k] - t_[k - 1] : 0.0;
+    const double after = k + 1 < nodes ? t_[k + 1] - t_[k] : 0.0;
+    return 0.5 * (before + after);
   }
 
   Problem problem_;
@@ -805,12 +840,17 @@ TrajectoryOptimum OptimizeTrajectory(const Problem& problem, const double* x0,
   };
 
   auto solve = [&](std::vector<double> t, std::vector<double> x, std::vector<double> u,
-                   std::vector<double> lambda, std::unique_ptr<ShootingProblem<Problem>>* out) {
+                   std::vector<double> lambda, std::vector<double> mu_density,
+                   std::unique_ptr<ShootingProblem<Problem>>* out) {
     auto shooting = std::make_unique<ShootingProblem<Problem>>(
-        problem, lqr.p_root, std::move(t), std::move(x), std::move(u), std::move(lambda));
+        problem, lqr.p_root, std::move(t), std::move(x), std::move(u), std::move(lambda),
+        std::move(mu_density));
     if (!shooting->Solve(options, x0_scale, &result.ceres_iterations, &result.message)) {
       return false;
     }
+    VLOG(1) << "trajectory optimisation: T = " << shooting->t().back() << " s, "
+            << shooting->num_intervals() << " intervals: J = " << shooting->Cost()
+            << " (terminal " << [&] { double e = 0; shooting->Cost(&e); return e; }() << ")";
     *out = std::move(shooting);
     return true;
   };
@@ -821,7 +861,7 @@ TrajectoryOptimum OptimizeTrajectory(const Problem& problem, const double* x0,
         internal::GeometricMesh(horizon, options.num_intervals, options.step_growth);
     std::vector<double> x, u;
     make_guess(t, &x, &u);
-    if (!solve(t, x, u, {}, &current)) return result;
+    if (!solve(t, x, u, {}, {}, &current)) return result;
   }
   const double tolerance = options.tolerance;
   double cost = current->Cost();
@@ -835,7 +875,7 @@ TrajectoryOptimum OptimizeTrajectory(const Problem& problem, const double* x0,
                                                          current->t().end() - 1),
                                      current->lambda(), n,
                                      std::vector<double>(t.begin(), t.end() - 1)),
-               &finer)) {
+               internal::Interpolate(current->t(), current->mu_density(), 2 * m, t), &finer)) {
       return result;
     }
     const double finer_cost = finer->Cost();
@@ -859,9 +899,8 @@ TrajectoryOptimum OptimizeTrajectory(const Problem& problem, const double* x0,
     u = current->u();
     x.insert(x.end(), tail_x.begin() + n, tail_x.end());
     u.insert(u.end(), tail_u.begin() + m, tail_u.end());
-    std::vector<double> lambda = current->lambda();
     std::unique_ptr<ShootingProblem<Problem>> longer;
-    if (!solve(t, x, u, lambda, &longer)) return result;
+    if (!solve(t, x, u, current->lambda(), current->mu_density(), &longer)) return result;
     const double longer_cost = longer->Cost();
     result.horizon_change = std::abs(longer_cost - cost);
     current = std::move(longer);

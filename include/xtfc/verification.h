@@ -259,7 +259,10 @@ StartVerification VerifyStart(const Problem& problem, const Policy<Problem>& pol
     const std::vector<double> mesh = ExtendMesh(opt.t, 2 * opt.horizon);
     RealisedCost learned_cost = ClosedLoopCost(problem, learned, lqr, mesh, options.substeps, x0,
                                                options.convergence_ratio);
-    if (learned_cost.finite && learned_cost.cost < opt.cost * (1 - kCostTieTolerance)) {
+    // Beating the optimum by more than its own error bar means the optimiser sits in a local
+    // minimum the learned closed loop avoids.
+    if (learned_cost.finite &&
+        learned_cost.cost < opt.cost - 2 * opt.error_estimate - kCostTieTolerance * opt.cost) {
       const TrajectoryGuess guess =
           ClosedLoopGuess(problem, learned, opt.t, options.substeps, x0);
       TrajectoryOptimum better = OptimizeTrajectory(problem, x0, options.optimizer, &guess);
