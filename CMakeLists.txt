@@ -29,6 +29,7 @@ add_library(xtfc
   src/sampling.cc
   src/simulation.cc
   src/solver.cc
+  src/training_region.cc
   src/trajectory_optimization.cc
   src/verification.cc
   src/whitening.cc

@@ -5,6 +5,7 @@
 #include "xtfc/hjb_residual.h"
 #include "xtfc/sampling.h"
 #include "xtfc/solver.h"
+#include "xtfc/training_region.h"
 #include "xtfc/value_model.h"
 
 namespace xtfc {
@@ -17,6 +18,7 @@ const std::pair<const char*, Activation> kActivations[] = {
 const std::pair<const char*, OriginConstraint> kOriginConstraints[] = {
     {"value", OriginConstraint::kValue},
     {"value_and_gradient", OriginConstraint::kValueAndGradient},
+    {"value_gradient_hessian", OriginConstraint::kValueGradientHessian},
 };
 const std::pair<const char*, ControlLimitType> kControlLimitTypes[] = {
     {"none", ControlLimitType::kNone},
@@ -32,6 +34,10 @@ const std::pair<const char*, Sampling> kSamplings[] = {
 const std::pair<const char*, JacobianType> kJacobianTypes[] = {
     {"structured", JacobianType::kStructured},
     {"autodiff", JacobianType::kAutoDiff},
+};
+const std::pair<const char*, TrainingRegion> kTrainingRegions[] = {
+    {"domain", TrainingRegion::kDomain},
+    {"trajectories", TrainingRegion::kTrajectories},
 };
 const std::pair<const char*, WarmStart> kWarmStarts[] = {
     {"none", WarmStart::kNone},
@@ -70,6 +76,13 @@ bool StringToJacobianType(std::string value, JacobianType* out) {
 }
 const char* JacobianTypeToString(JacobianType value) {
   return internal::NameOf(value, kJacobianTypes);
+}
+
+bool StringToTrainingRegion(std::string value, TrainingRegion* out) {
+  return internal::LookUp(std::move(value), kTrainingRegions, out);
+}
+const char* TrainingRegionToString(TrainingRegion value) {
+  return internal::NameOf(value, kTrainingRegions);
 }
 
 bool StringToWarmStart(std::string value, WarmStart* out) {

@@ -93,6 +93,11 @@ bool SaveModel(const std::string& path, const SavedModel& saved, std::string* er
   j["weights"] = weights;
   j["biases"] = VectorToJson(model.biases());
   j["beta"] = VectorToJson(model.beta());
+  json quadratic = json::array();
+  for (int r = 0; r < model.num_states(); ++r) {
+    quadratic.push_back(VectorToJson(model.quadratic().row(r).transpose()));
+  }
+  j["quadratic"] = quadratic;
 
   const std::string temporary = path + ".tmp." + std::to_string(getpid());
   {
@@ -199,9 +204,25 @@ bool LoadModel(const std::string& path, SavedModel* saved, std::string* error) {
                  &reason)) {
     return fail(reason.empty() ? "missing 'problem_parameters' or 'training_settings'" : reason);
   }
+  // The fixed quadratic part of V (value_model.h): required with the Hessian constraint, whose V
+  // is wrong without it; zero when absent otherwise (files written before it existed).
+  Eigen::MatrixXd quadratic = Eigen::MatrixXd::Zero(n, n);
+  if (j.contains("quadratic")) {
+    if (!j["quadratic"].is_array() || static_cast<int>(j["quadratic"].size()) != n) {
+      return fail("'quadratic' must be " + std::to_string(n) + " rows of " + std::to_string(n) +
+                  " numbers");
+    }
+    for (int r = 0; r < n; ++r) {
+      if (!JsonToVector(j["quadratic"][r], "quadratic row", n, &row, &reason)) return fail(reason);
+      quadratic.row(r) = row.transpose();
+    }
+  } else if (options.origin_constraint == OriginConstraint::kValueGradientHessian) {
+    return fail("missing 'quadratic' (needed by origin_constraint value_gradient_hessian)");
+  }
   saved->problem = j["problem"].get<std::string>();
   saved->num_controls = j["num_controls"].get<int>();
   saved->model = ValueModel(options, weights, biases, beta);
+  saved->model.set_quadratic(quadratic);
   return true;
 }
 

@@ -160,4 +160,19 @@ PointMatrix SpreadPoints(const Eigen::VectorXd& lower, const Eigen::VectorXd& up
   return points;
 }
 
+PointMatrix BoundaryPoints(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper, int count,
+                           uint64_t seed) {
+  const int n = static_cast<int>(lower.size());
+  PointMatrix points = SpreadPoints(lower, upper, count, seed);
+  const int corners = n < 30 ? std::min<long long>(count, 1LL << n) : count;
+  // Past the corners, each Halton point moves to a face: coordinate k % n to its lower bound on
+  // even k, its upper bound on odd k, so every face gets its share.
+  for (int i = corners; i < count; ++i) {
+    const int k = i - corners;
+    const int c = k % n;
+    points(i, c) = (k / n) % 2 == 0 ? lower[c] : upper[c];
+  }
+  return points;
+}
+
 }  // namespace xtfc

@@ -18,6 +18,8 @@ bool SimulationOptions::IsValid(std::string* error) const {
     out << "ode_rel_tolerance must be positive, got " << rel_tolerance;
   } else if (!(convergence_tolerance > 0 && std::isfinite(convergence_tolerance))) {
     out << "convergence_tolerance must be positive, got " << convergence_tolerance;
+  } else if (max_steps < 1) {
+    out << "max_steps must be positive, got " << max_steps;
   } else {
     return true;
   }

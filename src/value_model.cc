@@ -43,6 +43,7 @@ ValueModel::ValueModel(const ValueModelOptions& options, const Eigen::VectorXd& 
   }
   for (int j = 0; j < num_hidden; ++j) biases_[j] = options.bias_scale * unit(engine);
   beta_ = Eigen::VectorXd::Zero(num_hidden);
+  quadratic_ = Eigen::MatrixXd::Zero(n, n);
   CacheOriginTerms();
 }
 
@@ -52,6 +53,7 @@ ValueModel::ValueModel(const ValueModelOptions& options, const Eigen::MatrixXd& 
   CHECK_EQ(weights.rows(), biases.size());
   CHECK_EQ(weights.rows(), beta.size());
   options_.num_hidden = static_cast<int>(weights.rows());
+  quadratic_ = Eigen::MatrixXd::Zero(weights.cols(), weights.cols());
   CacheOriginTerms();
 }
 
@@ -59,26 +61,33 @@ void ValueModel::CacheOriginTerms() {
   const int num_hidden = this->num_hidden();
   sigma_at_origin_.resize(num_hidden);
   slope_at_origin_.resize(num_hidden);
-  const bool gradient = options_.origin_constraint == OriginConstraint::kValueAndGradient;
+  curvature_at_origin_.resize(num_hidden);
+  const OriginConstraint c = options_.origin_constraint;
+  const bool hessian = c == OriginConstraint::kValueGradientHessian;
+  const bool gradient = c == OriginConstraint::kValueAndGradient || hessian;
+  const Activation a = options_.activation;
+  const double s = options_.slope;
   for (int j = 0; j < num_hidden; ++j) {
-    sigma_at_origin_[j] = ActivationValue(options_.activation, options_.slope, biases_[j]);
-    slope_at_origin_[j] =
-        gradient ? ActivationDerivative(options_.activation, options_.slope, biases_[j]) : 0.0;
+    sigma_at_origin_[j] = ActivationValue(a, s, biases_[j]);
+    slope_at_origin_[j] = gradient ? ActivationDerivative(a, s, biases_[j]) : 0.0;
+    curvature_at_origin_[j] = hessian ? ActivationSecondDerivative(a, s, biases_[j]) : 0.0;
   }
 }
 
 void ValueModel::Features(const double* x, double* phi) const {
   for (int j = 0; j < num_hidden(); ++j) {
     const double z = PreActivation(j, x);
+    const double wx = z - biases_[j];
     phi[j] = ActivationValue(options_.activation, options_.slope, z) - sigma_at_origin_[j] -
-             slope_at_origin_[j] * (z - biases_[j]);
+             wx * (slope_at_origin_[j] + 0.5 * curvature_at_origin_[j] * wx);
   }
 }
 
 void ValueModel::FeatureSlopes(const double* x, double* d) const {
   for (int j = 0; j < num_hidden(); ++j) {
-    d[j] = ActivationDerivative(options_.activation, options_.slope, PreActivation(j, x)) -
-           slope_at_origin_[j];
+    const double z = PreActivation(j, x);
+    d[j] = ActivationDerivative(options_.activation, options_.slope, z) - slope_at_origin_[j] -
+           curvature_at_origin_[j] * (z - biases_[j]);
   }
 }
 

@@ -112,6 +112,7 @@ TEST_F(DriverTest, DoubleIntegratorDefaultsWriteEveryOutput) {
 TEST_F(DriverTest, CgnrRefinementRecordsHistoryAndWhiteningFloor) {
   const fs::path out = dir_ / "run";
   const Result r = Run(XTFC_DOUBLE_INTEGRATOR, "--policy_iterations=0 --linear_solver=cgnr "
+                                               "--origin_constraint=value_and_gradient "
                                                "--output_dir=" + out.string());
   ASSERT_EQ(r.code, 0) << r.err;
   const nlohmann::json j = nlohmann::json::parse(Slurp(out / "summary.json"));
@@ -146,8 +147,9 @@ TEST_F(DriverTest, CgnrRefinementRecordsHistoryAndWhiteningFloor) {
   EXPECT_EQ(rows, iterations + 1);
 
   // A direct solver keeps the policy-iteration floor (--min_lm_diagonal).
-  const Result direct = Run(XTFC_DOUBLE_INTEGRATOR, "--policy_iterations=0 --output_dir=" +
-                                                        (dir_ / "direct").string());
+  const Result direct = Run(XTFC_DOUBLE_INTEGRATOR,
+                            "--policy_iterations=0 --origin_constraint=value_and_gradient "
+                            "--output_dir=" + (dir_ / "direct").string());
   ASSERT_EQ(direct.code, 0) << direct.err;
   const nlohmann::json d = nlohmann::json::parse(Slurp(dir_ / "direct" / "summary.json"));
   EXPECT_EQ(d["solver"]["whitening_floor"].get<double>(),
@@ -156,11 +158,13 @@ TEST_F(DriverTest, CgnrRefinementRecordsHistoryAndWhiteningFloor) {
 
 // --v=1 adds Ceres' full report (where its time went) to the log.
 TEST_F(DriverTest, VerboseLogHasCeresFullReport) {
-  const Result r = Run(XTFC_DOUBLE_INTEGRATOR, "--policy_iterations=0 --v=1 --logtostderr");
+  const Result r = Run(XTFC_DOUBLE_INTEGRATOR, "--policy_iterations=0 --v=1 --logtostderr "
+                                               "--origin_constraint=value_and_gradient");
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_NE(r.err.find("Time (in seconds)"), std::string::npos) << r.err;
   EXPECT_NE(r.err.find("Linear solver"), std::string::npos);
-  const Result quiet = Run(XTFC_DOUBLE_INTEGRATOR, "--policy_iterations=0");
+  const Result quiet = Run(XTFC_DOUBLE_INTEGRATOR,
+                           "--policy_iterations=0 --origin_constraint=value_and_gradient");
   ASSERT_EQ(quiet.code, 0) << quiet.err;
   EXPECT_EQ(quiet.err.find("Time (in seconds)"), std::string::npos);
 }
@@ -186,7 +190,8 @@ TEST_F(DriverTest, NoExactSolutionGivesNulls) {
 }
 
 TEST_F(DriverTest, NonStabilisingResultIsReported) {
-  const Result r = Run(XTFC_DOUBLE_INTEGRATOR, "--warm_start=none");
+  const Result r = Run(XTFC_DOUBLE_INTEGRATOR,
+                         "--warm_start=none --origin_constraint=value_and_gradient");
   EXPECT_EQ(r.code, 3);
   EXPECT_NE(r.err.find("not the stabilising solution"), std::string::npos) << r.err;
 }

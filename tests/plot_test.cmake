@@ -1,8 +1,10 @@
 # Runs a driver, then tools/plot.py on its output directory, and checks the figures exist.
 file(REMOVE_RECURSE ${WORK_DIR})
-# --policy_iterations=0: with policy iteration the tolerance is met before Ceres runs, and
-# loss.png plots Ceres iterations.
-execute_process(COMMAND ${DRIVER} --mc_trajectories=5 --policy_iterations=0 --output_dir=${WORK_DIR} OUTPUT_QUIET
+# loss.png plots Ceres iterations, so Ceres must have work: without policy iteration, which would
+# meet the tolerance first, and with the gradient constraint, since the default Hessian one
+# makes Problem 2's quadratic value exact with beta = 0.
+execute_process(COMMAND ${DRIVER} --mc_trajectories=5 --policy_iterations=0
+                        --origin_constraint=value_and_gradient --output_dir=${WORK_DIR} OUTPUT_QUIET
                 RESULT_VARIABLE code)
 if(NOT code EQUAL 0)
   message(FATAL_ERROR "driver failed (${code})")

@@ -143,6 +143,9 @@ TYPED_TEST(ProblemTest, SameSeedSameBeta) {
   options.model.num_hidden = 40;
   options.num_points = 100;
   options.ceres.max_num_iterations = 5;
+  // With the default Hessian constraint the quadratic closed forms need beta = 0 whatever the
+  // seed; the gradient constraint makes the features, and so the seed, matter.
+  options.model.origin_constraint = OriginConstraint::kValueAndGradient;
   ValueModel a, b;
   SolverSummary sa, sb;
   ASSERT_TRUE(Solve(problem, options, &a, &sa)) << sa.message;

@@ -29,13 +29,24 @@ Outcome SolveAndValidate(const Problem& problem, const SolverOptions& options) {
   return out;
 }
 
+// The solver's machinery (warm start, policy iteration, the refinement methods) on the closed
+// forms. Their values are quadratic, which the default Hessian origin constraint represents
+// exactly with beta = 0 (tested below); these tests use the gradient constraint, so that the
+// features have to carry V and every step has work to do.
+SolverOptions Machinery() {
+  SolverOptions options;
+  options.model.origin_constraint = OriginConstraint::kValueAndGradient;
+  options.region.type = TrainingRegion::kDomain;
+  return options;
+}
+
 // The targets: Problem 1 max |V - V*| <= 1e-6, max |u - u*| <= 1e-5; Problem 2 1e-8 and
 // 1e-7. Measured with these defaults: 4e-12 / 2e-11 and 1e-12 / 5e-12, so the bounds leave
 // >1000x for other BLAS builds, compilers and seeds.
 constexpr double kP1Value = 1e-6, kP1Control = 1e-5, kP2Value = 1e-8, kP2Control = 1e-7;
 
 TEST(Solve, DoubleIntegratorDefaults) {
-  const Outcome out = SolveAndValidate(DoubleIntegrator(), SolverOptions());
+  const Outcome out = SolveAndValidate(DoubleIntegrator(), Machinery());
   EXPECT_LE(out.validation.max_abs_value_error, kP1Value);
   EXPECT_LE(out.validation.max_abs_control_error, kP1Control);
   EXPECT_TRUE(out.stability.stabilising) << out.stability.message;
@@ -44,7 +55,7 @@ TEST(Solve, DoubleIntegratorDefaults) {
   EXPECT_FALSE(out.summary.refined);
   EXPECT_EQ(out.summary.iterations, 0);
   EXPECT_FALSE(out.summary.refinement_note.empty());
-  SolverOptions options;
+  SolverOptions options = Machinery();
   options.residual_tolerance = 0;
   options.ceres.max_num_iterations = 2;
   const Outcome refined = SolveAndValidate(DoubleIntegrator(), options);
@@ -53,7 +64,7 @@ TEST(Solve, DoubleIntegratorDefaults) {
 }
 
 TEST(Solve, NonlinearDefaults) {
-  const Outcome out = SolveAndValidate(Nonlinear(), SolverOptions());
+  const Outcome out = SolveAndValidate(Nonlinear(), Machinery());
   EXPECT_LE(out.validation.max_abs_value_error, kP2Value);
   EXPECT_LE(out.validation.max_abs_control_error, kP2Control);
   EXPECT_TRUE(out.stability.stabilising) << out.stability.message;
@@ -64,7 +75,7 @@ TEST(Solve, NonlinearDefaults) {
 // and LM on beta itself (whiten = false) with DENSE_QR.
 TEST(Solve, EveryRefinementMethodReachesTheTargets) {
   for (int variant = 0; variant < 6; ++variant) {
-    SolverOptions options;
+    SolverOptions options = Machinery();
     options.policy_iterations = 0;
     if (variant == 1) {
       options.jacobian = JacobianType::kAutoDiff;
@@ -92,7 +103,7 @@ TEST(Solve, EveryRefinementMethodReachesTheTargets) {
 // Why whitening: on beta itself the normal equations square a condition number of ~1e12, and
 // the Cholesky factorisation fails or stalls far from the accuracy whitening reaches.
 TEST(Solve, WhiteningIsWhatMakesTheNormalEquationsWork) {
-  SolverOptions options;
+  SolverOptions options = Machinery();
   options.policy_iterations = 0;
   const Outcome whitened = SolveAndValidate(Nonlinear(), options);
   options.whiten = false;
@@ -103,7 +114,7 @@ TEST(Solve, WhiteningIsWhatMakesTheNormalEquationsWork) {
 
 // L-BFGS on the same residual blocks reaches at least the paper's accuracy (< 1e-3 and < 1e-4).
 TEST(Solve, LbfgsReachesThePapersAccuracy) {
-  SolverOptions options;
+  SolverOptions options = Machinery();
   options.policy_iterations = 0;
   options.ceres.minimizer_type = ceres::LINE_SEARCH;
   options.ceres.line_search_direction_type = ceres::LBFGS;
@@ -129,7 +140,7 @@ TEST(Solve, LbfgsReachesThePapersAccuracy) {
 // alone would prove little).
 TEST(Solve, NonlinearFromEveryWarmStart) {
   for (WarmStart w : {WarmStart::kQuadratic, WarmStart::kNone}) {
-    SolverOptions options;
+    SolverOptions options = Machinery();
     options.policy_iterations = 0;
     options.warm_start = w;
     const Outcome out = SolveAndValidate(Nonlinear(), options);
@@ -142,7 +153,7 @@ TEST(Solve, NonlinearFromEveryWarmStart) {
 // From beta = 0 (u = 0: the open-loop double integrator is unstable) Gauss-Newton does not find
 // the value function; the stability check must say so, and not as a false alarm.
 TEST(Solve, FailureFromAZeroStartIsFlagged) {
-  SolverOptions options;
+  SolverOptions options = Machinery();
   options.warm_start = WarmStart::kNone;
   const Outcome out = SolveAndValidate(DoubleIntegrator(), options);
   EXPECT_FALSE(out.stability.stabilising);
@@ -162,6 +173,9 @@ TEST(CheckStability, RejectsTheAntiStabilisingSolution) {
   ASSERT_TRUE(mirrored.success);
   const Eigen::Matrix2d anti = -mirrored.p;
   ValueModelOptions model_options;
+  // The Hessian constraint pins d2V/dx2(0) to the stabilising 2 P, so only the gradient
+  // constraint can even represent the other branch.
+  model_options.origin_constraint = OriginConstraint::kValueAndGradient;
   ValueModel model(model_options, Eigen::Vector2d(1, 1));
   const PointMatrix points = SamplePoints(Sampling::kHalton, problem.domain.lower,
                                           problem.domain.upper, 400, 3);
@@ -190,7 +204,7 @@ TEST(CheckStability, RejectsTheAntiStabilisingSolution) {
 // Policy iteration from the LQR start stays on the stabilising branch and lowers the cost; its
 // steps are Gauss-Newton steps, so three reach LM's accuracy (measured 5e-12).
 TEST(Solve, PolicyIterationStaysStabilising) {
-  SolverOptions options;
+  SolverOptions options = Machinery();
   options.policy_iterations = 3;
   options.ceres.max_num_iterations = 0;
   const Outcome out = SolveAndValidate(DoubleIntegrator(), options);
@@ -202,7 +216,7 @@ TEST(Solve, PolicyIterationStaysStabilising) {
 
 // The warm start alone: the LQR fit of Problem 1 is already V* up to the fit's error.
 TEST(WarmStartFit, LqrTargetIsTheValueForALinearProblem) {
-  SolverOptions options;
+  SolverOptions options = Machinery();
   options.policy_iterations = 0;
   options.ceres.max_num_iterations = 0;
   const Outcome out = SolveAndValidate(DoubleIntegrator(), options);
@@ -213,7 +227,7 @@ TEST(WarmStartFit, LqrTargetIsTheValueForALinearProblem) {
 // lambda > 0 adds lambda/2 ||beta||^2 to Ceres' cost (a NormalPrior block).
 TEST(Solve, RegularizationEntersTheCost) {
   const DoubleIntegrator problem;
-  SolverOptions options;
+  SolverOptions options = Machinery();
   options.model.num_hidden = 30;
   options.num_points = 100;
   options.regularization = 1e-6;
@@ -236,7 +250,7 @@ TEST(Solve, RegularizationEntersTheCost) {
 // and max abs(V - V*) = 48; measured now: 52 iterations, 5.5e-6.
 TEST(Solve, LevenbergMarquardtRecoversFromAPoorStart) {
   const Detumbling problem;
-  SolverOptions options;
+  SolverOptions options = Machinery();
   options.model.num_hidden = 150;
   options.num_points = 1000;
   options.warm_start = WarmStart::kQuadratic;
@@ -263,15 +277,15 @@ TEST(Solve, LevenbergMarquardtRecoversFromAPoorStart) {
 TEST(Solve, RejectsBadOptionsAndProblems) {
   ValueModel model;
   SolverSummary summary;
-  SolverOptions options;
+  SolverOptions options = Machinery();
   options.num_points = 0;
   EXPECT_FALSE(Solve(DoubleIntegrator(), options, &model, &summary));
   EXPECT_NE(summary.message.find("num_points"), std::string::npos) << summary.message;
-  options = SolverOptions();
+  options = Machinery();
   options.ceres.function_tolerance = std::nan("");
   EXPECT_FALSE(Solve(DoubleIntegrator(), options, &model, &summary));
   EXPECT_NE(summary.message.find("function_tolerance"), std::string::npos);
-  options = SolverOptions();
+  options = Machinery();
   options.regularization = -1;
   EXPECT_FALSE(Solve(DoubleIntegrator(), options, &model, &summary));
   EXPECT_NE(summary.message.find("regularization"), std::string::npos);

@@ -20,6 +20,9 @@ template <typename Problem>
 ValueModel RandomModel(const Problem& problem, int num_hidden, uint64_t seed) {
   ValueModelOptions options;
   options.num_hidden = num_hidden;
+  // The Hessian constraint's features are O(|x|^3) at the origin, below the resolution of the
+  // numerical Jacobians these models are checked with; value_model_test covers it.
+  options.origin_constraint = OriginConstraint::kValueAndGradient;
   options.seed = seed;
   ValueModel model(options, internal::InputScale(problem.domain.lower, problem.domain.upper));
   std::mt19937_64 engine(seed + 1);

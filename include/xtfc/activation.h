@@ -48,6 +48,20 @@ T ActivationDerivative(Activation activation, double slope, const T& z) {
   return sig * (1.0 + slope * z * (1.0 - sig));
 }
 
+// d^2 sigma / dz^2 for slope s: the curvature the Hessian origin constraint subtracts.
+template <typename T>
+T ActivationSecondDerivative(Activation activation, double slope, const T& z) {
+  using std::exp;
+  using std::tanh;
+  if (activation == Activation::kTanh) {
+    const T t = tanh(slope * z);
+    return -2.0 * slope * slope * t * (1.0 - t * t);
+  }
+  // With g = sigmoid(s z): sigma'' = s g (1 - g) (2 + s z (1 - 2 g)).
+  const T sig = 1.0 / (1.0 + exp(-slope * z));
+  return slope * sig * (1.0 - sig) * (2.0 + slope * z * (1.0 - 2.0 * sig));
+}
+
 }  // namespace xtfc
 
 #endif  // XTFC_ACTIVATION_H_

@@ -70,6 +70,8 @@ class CollocationSet {
         input_(points.rows(), kNumStates * kNumControls),
         state_cost_(points.rows()),
         slopes_(points.rows(), model.num_hidden()),
+        quadratic_gradient_(points.rows(), kNumStates),
+        weights_(points.rows()),
         weight_(1.0 / std::sqrt(static_cast<double>(points.rows()))) {
     static_assert(Problem::kNumStates == kNumStates && Problem::kNumControls == kNumControls,
                   "CollocationSet dimensions differ from the problem's");
@@ -80,7 +82,9 @@ class CollocationSet {
       problem.InputMatrix(xi, input_.row(i).data());
       state_cost_[i] = problem.StateCost(xi);
       model.FeatureSlopes(xi, slopes_.row(i).data());
+      model.QuadraticGradient(xi, quadratic_gradient_.row(i).data());
     }
+    weights_.setConstant(weight_);
   }
 
   int num_points() const { return static_cast<int>(points_.rows()); }
@@ -90,8 +94,11 @@ class CollocationSet {
   const double* input(int i) const { return input_.row(i).data(); }
   double state_cost(int i) const { return state_cost_[i]; }
   const double* slopes(int i) const { return slopes_.row(i).data(); }
+  // 2 P x_i: the model's fixed quadratic part's gradient (value_model.h).
+  const double* quadratic_gradient(int i) const { return quadratic_gradient_.row(i).data(); }
   // 1 / sqrt(M).
   double weight() const { return weight_; }
+  double weight(int i) const { return weights_[i]; }
 
  private:
   using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
@@ -100,6 +107,8 @@ class CollocationSet {
   RowMajor input_;
   Eigen::VectorXd state_cost_;
   RowMajor slopes_;  // M x N: d_j(x_i)
+  RowMajor quadratic_gradient_;  // M x n
+  Eigen::VectorXd weights_;
   double weight_;
 };
 
@@ -118,7 +127,7 @@ class HjbAutoDiffFunctor {
     T u[kNumControls];
     const T res = HjbResidual<T, kNumStates, kNumControls>(
         *law_, set_->drift(index_), set_->input(index_), set_->state_cost(index_), vx, u);
-    residual[0] = set_->weight() * res;
+    residual[0] = set_->weight(index_) * res;
     using std::isfinite;
     return isfinite(residual[0]);
   }
@@ -159,14 +168,15 @@ bool EvaluateHjbPoint(const CollocationSet<kNumStates, kNumControls>& set, const
   const Eigen::Map<const Eigen::ArrayXd> d(set.slopes(i), num_hidden);
   const Eigen::MatrixXd& w = model.weights();
   double vx[kNumStates];
-  for (int k = 0; k < kNumStates; ++k) vx[k] = (w.col(k).array() * d * beta).sum();
+  const double* offset = set.quadratic_gradient(i);
+  for (int k = 0; k < kNumStates; ++k) vx[k] = offset[k] + (w.col(k).array() * d * beta).sum();
   double u[kNumControls];
   const double* a = set.drift(i);
   const double* b = set.input(i);
   const double res =
       HjbResidual<double, kNumStates, kNumControls>(law, a, b, set.state_cost(i), vx, u);
   if (!std::isfinite(res)) return false;
-  const double weight = set.weight();
+  const double weight = set.weight(i);
   *residual = weight * res;
   if (jacobian != nullptr) {
     Eigen::Matrix<double, kNumStates, 1> f;

@@ -48,6 +48,11 @@ PointMatrix ValidationPoints(const Eigen::VectorXd& lower, const Eigen::VectorXd
 PointMatrix SpreadPoints(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper, int count,
                          uint64_t seed);
 
+// count points on the box's boundary: its corners first (as SpreadPoints), then shifted Halton
+// points each moved onto a face, the faces taken in turn.
+PointMatrix BoundaryPoints(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper, int count,
+                           uint64_t seed);
+
 // Distinct, well-mixed 64-bit seeds from one user seed (SplitMix64), so the weight draw, the
 // collocation points and the validation points never share a random stream.
 uint64_t DeriveSeed(uint64_t seed, uint64_t stream);

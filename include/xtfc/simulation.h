@@ -14,6 +14,7 @@
 #define XTFC_SIMULATION_H_
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <functional>
 #include <limits>
@@ -40,6 +41,10 @@ struct SimulationOptions {
   double rel_tolerance = 1e-6;
   // A trajectory has converged when |x(horizon)| <= convergence_tolerance.
   double convergence_tolerance = 1e-3;
+  // Adaptive steps per trajectory before the run is abandoned (Trajectory::completed false): a
+  // policy that chatters across a kink makes the step size collapse, and the run would never
+  // end (37 million controller calls in 60 s were seen).
+  int max_steps = 200000;
 
   bool IsValid(std::string* error) const;
 };
@@ -51,6 +56,7 @@ struct Trajectory {
   std::vector<double> u;     // size t.size() * m
   std::vector<double> cost;  // accumulated running cost
   bool finite = true;        // false if the state blew up (the run stops there)
+  bool completed = true;     // false if the run stopped early (blew up, or hit max_steps)
 
   const double* final_state(int n) const { return x.data() + x.size() - n; }
 };
@@ -101,12 +107,77 @@ Trajectory Simulate(const Problem& problem, const Controller& controller, const 
   const int steps = static_cast<int>(std::llround(options.horizon / options.output_step));
   observe(s, 0.0);
   stepper.initialize(s, 0.0, options.output_step);
+  int taken = 0;
   for (int k = 1; k <= steps && trajectory.finite; ++k) {
     const double t = k * options.output_step;
-    while (stepper.current_time() < t) stepper.do_step(dynamics);
+    while (stepper.current_time() < t && taken < options.max_steps) {
+      stepper.do_step(dynamics);
+      ++taken;
+    }
+    if (stepper.current_time() < t) {
+      trajectory.completed = false;
+      break;
+    }
     State sample(n + 1);
     stepper.calc_state(t, sample);
     observe(sample, t);
+  }
+  trajectory.completed = trajectory.completed && trajectory.finite;
+  return trajectory;
+}
+
+// The closed loop x' = A(x) + B(x) c(x) and its running cost by fixed-step RK4 (Boost.Odeint's
+// runge_kutta4) over the node times t, each interval cut into `substeps` equal steps; the
+// trajectory holds the nodes. Deterministic and bounded (no step-size control to collapse on a
+// kinked or chattering policy). The run stops early (completed false) when the state is not
+// finite or leaves |x|_inf <= bound.
+template <typename Problem, typename Control>
+Trajectory SimulateOnMesh(const Problem& problem, const Control& controller, const double* x0,
+                          const std::vector<double>& t, int substeps,
+                          double bound = std::numeric_limits<double>::infinity()) {
+  constexpr int n = Problem::kNumStates;
+  constexpr int m = Problem::kNumControls;
+  namespace odeint = boost::numeric::odeint;
+  using State = std::array<double, n + 1>;
+  const ControlLaw<m> law = MakeControlLaw(problem);
+  auto dynamics = [&](const State& s, State& dsdt, double /*t*/) {
+    double u[m];
+    double a[n];
+    double b[n * m];
+    controller(s.data(), u);
+    problem.Drift(s.data(), a);
+    problem.InputMatrix(s.data(), b);
+    for (int i = 0; i < n; ++i) {
+      dsdt[i] = a[i];
+      for (int k = 0; k < m; ++k) dsdt[i] += b[i * m + k] * u[k];
+    }
+    dsdt[n] = problem.StateCost(s.data()) + law.Cost(u);
+  };
+  Trajectory trajectory;
+  State s{};
+  std::copy(x0, x0 + n, s.begin());
+  auto observe = [&](double time) {
+    double u[m];
+    controller(s.data(), u);
+    trajectory.t.push_back(time);
+    trajectory.x.insert(trajectory.x.end(), s.begin(), s.begin() + n);
+    trajectory.u.insert(trajectory.u.end(), u, u + m);
+    trajectory.cost.push_back(s[n]);
+  };
+  odeint::runge_kutta4<State> stepper;
+  if (t.empty()) return trajectory;
+  observe(t[0]);
+  for (size_t k = 0; k + 1 < t.size(); ++k) {
+    const double h = (t[k + 1] - t[k]) / substeps;
+    for (int j = 0; j < substeps; ++j) stepper.do_step(dynamics, s, t[k] + j * h, h);
+    bool inside = true;
+    for (int i = 0; i <= n; ++i) trajectory.finite = trajectory.finite && std::isfinite(s[i]);
+    for (int i = 0; i < n; ++i) inside = inside && std::abs(s[i]) <= bound;
+    if (!trajectory.finite || !inside) {
+      trajectory.completed = false;
+      return trajectory;
+    }
+    observe(t[k + 1]);
   }
   return trajectory;
 }
@@ -202,8 +273,8 @@ MonteCarloResult RunMonteCarlo(const Problem& problem, const ValueModel& model,
     const double* x0 = starts.row(s).data();
     result.learned.push_back(Simulate(problem, learned, x0, options));
     const Trajectory& traj = result.learned.back();
-    const double final_norm = traj.finite ? internal::Norm(traj.final_state(n), n)
-                                          : std::numeric_limits<double>::infinity();
+    const double final_norm = traj.completed ? internal::Norm(traj.final_state(n), n)
+                                             : std::numeric_limits<double>::infinity();
     report.max_final_state_norm = std::max(report.max_final_state_norm, final_norm);
     converged += final_norm <= options.convergence_tolerance;
     if (limits.type != ControlLimitType::kNone) {
@@ -219,8 +290,8 @@ MonteCarloResult RunMonteCarlo(const Problem& problem, const ValueModel& model,
     if (lqr) {
       result.lqr.push_back(Simulate(problem, lqr, x0, options));
       const Trajectory& ref = result.lqr.back();
-      lqr_converged += ref.finite && internal::Norm(ref.final_state(n), n) <=
-                                         options.convergence_tolerance;
+      lqr_converged += ref.completed && internal::Norm(ref.final_state(n), n) <=
+                                            options.convergence_tolerance;
       ratio_sum += traj.cost.back() / ref.cost.back();
     }
     if (exact) result.exact.push_back(Simulate(problem, exact, x0, options));

@@ -39,6 +39,7 @@
 #include "xtfc/lqr.h"
 #include "xtfc/problem.h"
 #include "xtfc/sampling.h"
+#include "xtfc/training_region.h"
 #include "xtfc/value_model.h"
 #include "xtfc/whitening.h"
 
@@ -99,6 +100,9 @@ struct SolverOptions {
   ceres::Solver::Options ceres;
   // Refinement is skipped when ceres.max_num_iterations is 0.
 
+  // Where the HJB is enforced (training_region.h).
+  TrainingRegionOptions region;
+
   bool IsValid(std::string* error) const;
 };
 
@@ -136,6 +140,22 @@ struct SolverSummary {
   ceres::Solver::Summary ceres;
   std::vector<IterationRecord> history;
 
+  // The training region (Solve; training_region.h): the bounding box of the collocation points,
+  // the solves made, the points added around closed-loop trajectories in the last one, and the
+  // final closed loop's check: runs from the domain's boundary, their states outside the
+  // training box (0: it covers them) and the runs that diverged.
+  Eigen::VectorXd training_lower;
+  Eigen::VectorXd training_upper;
+  int region_rounds = 0;
+  int region_points = 0;
+  int region_trajectories = 0;
+  int region_states_outside = 0;
+  int region_diverged = 0;
+  int region_unsettled = 0;
+  double region_median_gap = 0;  // |J - V| / V over those runs (training_region.h)
+  double region_max_gap = 0;
+  double region_seconds = 0;  // closed-loop simulation for the region (the solves not included)
+
   // A few lines: the steps' times and costs and Ceres' termination.
   std::string BriefReport() const;
 };
@@ -167,6 +187,27 @@ bool RegularizedLeastSquares(Eigen::MatrixXd* stacked, const Eigen::VectorXd& b,
 
 // Half widths of the domain: the inputs' scale for the weight draw.
 Eigen::VectorXd InputScale(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper);
+
+// 1/2 the Hessian at 0 of the problem's value function: the LQR Riccati solution P. It is that
+// Hessian when V is twice differentiable at 0, which needs the control limits strictly around 0
+// (a limit at 0 is active on half of every neighbourhood of the origin). False with a reason.
+template <typename Problem>
+bool OriginHessian(const Problem& problem, Eigen::MatrixXd* p, std::string* error) {
+  const ControlLimits<Problem::kNumControls> limits = GetControlLimits(problem);
+  if (limits.type != ControlLimitType::kNone &&
+      !((limits.lower.array() < 0).all() && (limits.upper.array() > 0).all())) {
+    *error = "origin_constraint=value_gradient_hessian needs control limits strictly around 0";
+    return false;
+  }
+  const Linearization lin = Linearize(problem);
+  const LqrResult lqr = SolveLqr(lin.a, lin.b, lin.q, lin.r);
+  if (!lqr.success) {
+    *error = "origin_constraint=value_gradient_hessian needs the LQR solution: " + lqr.message;
+    return false;
+  }
+  *p = lqr.p;
+  return true;
+}
 
 // Ends the minimisation once cost <= threshold (an absolute cost, 1/2 mean res^2).
 class CostThreshold : public ceres::IterationCallback {
@@ -200,7 +241,10 @@ class HistoryRecorder : public ceres::IterationCallback {
 template <int n, int m>
 double CostThresholdFor(const CollocationSet<n, m>& set, double residual_tolerance) {
   double mean_r2 = 0;
-  for (int i = 0; i < set.num_points(); ++i) mean_r2 += set.state_cost(i) * set.state_cost(i);
+  for (int i = 0; i < set.num_points(); ++i) {
+    const double w = set.weight(i) / set.weight();
+    mean_r2 += w * w * set.state_cost(i) * set.state_cost(i);
+  }
   mean_r2 /= std::max(1, set.num_points());
   return 0.5 * residual_tolerance * residual_tolerance * mean_r2;
 }
@@ -259,7 +303,8 @@ bool WarmStartFit(const Problem& problem, WarmStart warm_start, double regulariz
     model->Features(points.row(i).data(), phi.data());
     h.row(i) = phi.transpose();
     const Eigen::Map<const Eigen::Matrix<double, n, 1>> x(points.row(i).data());
-    target[i] = x.dot(target_matrix * x);
+    // The features fit what the model's fixed quadratic part leaves of the target.
+    target[i] = x.dot((target_matrix - model->quadratic()) * x);
   }
   Eigen::VectorXd beta;
   double misfit = 0;
@@ -419,30 +464,53 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
   return true;
 }
 
-// The whole of Algorithm 1: samples the points, draws the model, runs Steps 1, 1b and 2.
-// On failure returns false with summary->message set; *model is then unspecified.
+// Algorithm 1 on given collocation points: draws the model with its inputs scaled to the box
+// [lower, upper], runs Steps 1, 1b and 2. With initial (a model of the same shape, e.g. a
+// previous solve's), its features and beta are the start instead of a new draw and Step 1.
+// Solve() calls it once per training region; call it yourself to give your own points or to
+// continue from a saved model. summary's step times and costs are this solve's; total_seconds
+// accumulates. On failure returns false with summary->message set; *model is then unspecified.
 template <typename Problem>
-bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* model,
-           SolverSummary* summary) {
+bool SolveOnPoints(const Problem& problem, const SolverOptions& options, const PointMatrix& points,
+                   const Eigen::VectorXd& lower, const Eigen::VectorXd& upper, ValueModel* model,
+                   SolverSummary* summary, const ValueModel* initial = nullptr) {
   constexpr int n = Problem::kNumStates;
   constexpr int m = Problem::kNumControls;
-  *summary = SolverSummary();
   const internal::Stopwatch total;
+  {
+    SolverSummary fresh;
+    fresh.total_seconds = summary->total_seconds;
+    *summary = fresh;
+  }
   if (!options.IsValid(&summary->message)) return false;
   if (!ValidateProblem(problem, &summary->message)) return false;
-
-  const Eigen::VectorXd lower = problem.domain.lower;
-  const Eigen::VectorXd upper = problem.domain.upper;
-  const PointMatrix points =
-      SamplePoints(options.sampling, lower, upper, options.num_points, options.sampling_seed);
-  *model = ValueModel(options.model, internal::InputScale(lower, upper));
+  if (points.rows() < 1 || points.cols() != n || !points.allFinite()) {
+    summary->message = "collocation points must be finite rows of " + std::to_string(n) + " states";
+    return false;
+  }
+  if (!internal::ValidateDomain(lower, upper, &summary->message)) return false;
+  if (initial != nullptr && (initial->num_states() != n || initial->beta().size() < 1 ||
+                             !initial->beta().allFinite())) {
+    summary->message = "the initial model must have " + std::to_string(n) +
+                       " states and a finite beta";
+    return false;
+  }
+  *model = initial != nullptr ? *initial
+                              : ValueModel(options.model, internal::InputScale(lower, upper));
+  if (initial == nullptr &&
+      options.model.origin_constraint == OriginConstraint::kValueGradientHessian) {
+    Eigen::MatrixXd p;
+    if (!internal::OriginHessian(problem, &p, &summary->message)) return false;
+    model->set_quadratic(p);
+  }
   summary->num_points = static_cast<int>(points.rows());
   summary->num_hidden = model->num_hidden();
 
   // One (M + N) x N buffer for every dense QR of Steps 1 and 1b (see WarmStartFit).
   Eigen::MatrixXd workspace;
   const internal::Stopwatch warm_start;
-  if (!WarmStartFit(problem, options.warm_start, options.warm_start_regularization, points, model,
+  if (initial == nullptr &&
+      !WarmStartFit(problem, options.warm_start, options.warm_start_regularization, points, model,
                     &summary->warm_start_fit_rms, &summary->message, &workspace)) {
     return false;
   }
@@ -498,8 +566,97 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
     if (!Refine(set, law, options, model, summary, &whitening)) return false;
     summary->refine_seconds = refine.Seconds();
   }
-  summary->total_seconds = total.Seconds();
+  summary->total_seconds += total.Seconds();
   summary->success = true;
+  return true;
+}
+
+// The whole of Algorithm 1 over the training region (training_region.h): samples the points in
+// the problem's domain and solves; with TrainingRegion::kTrajectories, then adds points around
+// the states the learned closed loop visits outside the domain and solves again, up to
+// options.region.rounds solves. On failure returns false with summary->message set; *model is
+// then unspecified.
+template <typename Problem>
+bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* model,
+           SolverSummary* summary) {
+  constexpr int n = Problem::kNumStates;
+  *summary = SolverSummary();
+  const internal::Stopwatch total;
+  if (!options.IsValid(&summary->message)) return false;
+  if (!ValidateProblem(problem, &summary->message)) return false;
+  const Eigen::VectorXd domain_lower = problem.domain.lower;
+  const Eigen::VectorXd domain_upper = problem.domain.upper;
+  const PointMatrix domain_points = SamplePoints(options.sampling, domain_lower, domain_upper,
+                                                 options.num_points, options.sampling_seed);
+  PointMatrix points = domain_points;
+  Eigen::VectorXd lower = domain_lower, upper = domain_upper;
+  if (!SolveOnPoints(problem, options, points, lower, upper, model, summary)) return false;
+  int rounds = 1, region_points = 0;
+  TrajectoryTube check;
+  double region_seconds = 0;
+  if (options.region.type == TrainingRegion::kTrajectories) {
+    const internal::Stopwatch region;
+    const double first_solve = summary->total_seconds;
+    const int extra = std::max(1, static_cast<int>(options.region.point_share * options.num_points));
+    for (int round = 1; round < options.region.rounds; ++round) {
+      const TrajectoryTube tube =
+          SampleTrajectoryTube(problem, *model, domain_lower, domain_upper, options.region, extra,
+                               DeriveSeed(options.sampling_seed, 100 + round));
+      if (tube.states_outside == 0) break;
+      PointMatrix grown(domain_points.rows() + tube.points.rows(), n);
+      grown << domain_points, tube.points;
+      // The features keep the domain's scale: drawn for the larger box, the same neurons spread
+      // thinner over it and the domain's accuracy fell (pendulum with the tanh limit: the
+      // verified median error rose 1.6x, the worst 2.4x).
+      const ValueModel previous = *model;
+      const SolverSummary previous_summary = *summary;
+      if (!SolveOnPoints(problem, options, grown, domain_lower, domain_upper, model, summary)) {
+        return false;
+      }
+      const TrajectoryTube after = SampleTrajectoryTube(problem, *model, domain_lower,
+                                                        domain_upper, options.region, 0,
+                                                        options.sampling_seed);
+      VLOG(1) << "training region round " << round << ": closed-loop |J - V| / V median "
+              << tube.median_gap << " -> " << after.median_gap << ", max " << tube.max_gap
+              << " -> " << after.max_gap;
+      // Kept only if V and its own closed loop agree better from the domain's boundary, at the
+      // median and at the worst start: a region larger than the model can fit made both worse
+      // (the clipped pendulum at 200 neurons: median 6.7e-3 -> 1.3e-2; the verified median
+      // error rose 17x).
+      if (!(after.median_gap <= tube.median_gap && after.max_gap < tube.max_gap)) {
+        const double seconds = summary->total_seconds;
+        *model = previous;
+        *summary = previous_summary;
+        summary->total_seconds = seconds;
+        summary->refinement_note = "the training region was not grown: with the closed loop's "
+                                   "states outside the domain, V and the closed loop's cost "
+                                   "agreed less";
+        break;
+      }
+      points = grown;
+      lower = tube.lower;
+      upper = tube.upper;
+      region_points = static_cast<int>(tube.points.rows());
+      ++rounds;
+    }
+    // Where the final closed loop from the domain's boundary goes, against the training box.
+    check = SampleTrajectoryTube(problem, *model, domain_lower, domain_upper, options.region, 0,
+                                 options.sampling_seed, &lower, &upper);
+    region_seconds = region.Seconds() - (summary->total_seconds - first_solve);
+  }
+  summary->region_rounds = rounds;
+  summary->region_points = region_points;
+  summary->region_trajectories = check.trajectories;
+  summary->region_states_outside = check.states_outside;
+  summary->region_diverged = check.diverged;
+  summary->region_unsettled = check.unsettled;
+  summary->region_median_gap = check.median_gap;
+  summary->region_max_gap = check.max_gap;
+  summary->region_seconds = region_seconds;
+  summary->training_lower = lower;
+  summary->training_upper = upper;
+  summary->num_points = static_cast<int>(points.rows());
+  summary->total_seconds = total.Seconds();
   return true;
 }
 

@@ -3,11 +3,17 @@
 //   eta(x) = sum_j beta_j sigma(w_j . x + b_j)                          (paper, eq. 17)
 //   V(x)   = eta(x) - eta(0)                         origin_constraint = kValue   (eq. 16)
 //   V(x)   = eta(x) - eta(0) - grad eta(0) . x       origin_constraint = kValueAndGradient
+//   V(x)   = x^T P x + eta(x) - T2[eta](x)           origin_constraint = kValueGradientHessian
 //
-// Invariants, for every beta: V(0) = 0 exactly; with kValueAndGradient also grad V(0) = 0, so
-// u*(0) = 0 and the origin stays an equilibrium of the learned closed loop. V is linear in beta:
-// V(x) = phi(x) . beta with constrained features phi_j(x), and dphi_j/dx = d_j(x) w_j, so a
-// point's whole gradient information is the N numbers d_j(x) (FeatureSlopes).
+// where T2[eta] is eta's second-order Taylor polynomial at 0 and P the model's quadratic()
+// (the solver sets the LQR Riccati solution). Invariants, for every beta: V(0) = 0 exactly; with
+// kValueAndGradient also grad V(0) = 0, so u*(0) = 0 and the origin stays an equilibrium of the
+// learned closed loop; with kValueGradientHessian also d^2V/dx^2(0) = 2 P, the Hessian of every
+// value function that is twice differentiable at 0 (the HJB linearised there is the Riccati
+// equation), so V is exact to second order at the origin, where relative errors are largest.
+// V is affine in beta: V(x) = x^T P x + phi(x) . beta with constrained features phi_j(x) and
+// P = 0 unless set; dphi_j/dx = d_j(x) w_j, so a point's whole gradient information is the N
+// numbers d_j(x) (FeatureSlopes) and the fixed 2 P x.
 //
 // The input weights w_j and biases b_j are drawn once, uniformly, from options.seed and stay
 // fixed; beta is the only parameter block Ceres sees. Inputs are scaled by the domain's half
@@ -35,9 +41,10 @@ namespace xtfc {
 enum class OriginConstraint {
   kValue,             // V(0) = 0 (the paper)
   kValueAndGradient,  // V(0) = 0 and grad V(0) = 0
+  kValueGradientHessian,  // also d^2V/dx^2(0) = 2 quadratic()
 };
 
-// "value" or "value_and_gradient" (case-insensitive).
+// "value", "value_and_gradient" or "value_gradient_hessian" (case-insensitive).
 bool StringToOriginConstraint(std::string value, OriginConstraint* constraint);
 const char* OriginConstraintToString(OriginConstraint constraint);
 
@@ -54,7 +61,9 @@ struct ValueModelOptions {
   // and 1 on the paper's problems; biases spread over [-2, 2] make the features less alike.
   double weight_scale = 0.5;
   double bias_scale = 2.0;
-  OriginConstraint origin_constraint = OriginConstraint::kValueAndGradient;
+  // The Hessian at 0 pinned to the LQR value: better or equal verified accuracy on every limited
+  // or non-quadratic case measured (README, "Accuracy without a closed form").
+  OriginConstraint origin_constraint = OriginConstraint::kValueGradientHessian;
   // Seed of the draw of w and b.
   uint64_t seed = 1;
 
@@ -78,6 +87,18 @@ class ValueModel {
   const Eigen::VectorXd& biases() const { return biases_; }
   const Eigen::VectorXd& beta() const { return beta_; }
   Eigen::VectorXd* mutable_beta() { return &beta_; }
+  // The fixed quadratic part P of V (n x n, symmetric; zero unless set).
+  const Eigen::MatrixXd& quadratic() const { return quadratic_; }
+  void set_quadratic(const Eigen::MatrixXd& p) {
+    CHECK_EQ(p.rows(), num_states());
+    CHECK_EQ(p.cols(), num_states());
+    quadratic_ = 0.5 * (p + p.transpose());
+  }
+  // 2 P x: the quadratic part's gradient, n values.
+  void QuadraticGradient(const double* x, double* g) const {
+    const Eigen::Map<const Eigen::VectorXd> state(x, num_states());
+    Eigen::Map<Eigen::VectorXd>(g, num_states()) = 2.0 * quadratic_ * state;
+  }
 
   // phi(x), N values: V(x) = phi(x) . beta.
   void Features(const double* x, double* phi) const;
@@ -108,20 +129,34 @@ class ValueModel {
   Eigen::MatrixXd weights_;  // N x n
   Eigen::VectorXd biases_;   // N
   Eigen::VectorXd beta_;     // N
-  // sigma(b_j) and, under kValueAndGradient, sigma'(b_j) (else 0): the constrained terms.
+  // x^T P x with Jets or doubles.
+  template <typename T>
+  T QuadraticValue(const T* x) const {
+    T v = T(0.0);
+    for (int i = 0; i < num_states(); ++i) {
+      for (int k = 0; k < num_states(); ++k) v += quadratic_(i, k) * x[i] * x[k];
+    }
+    return v;
+  }
+
+  // sigma(b_j), sigma'(b_j) under kValueAndGradient and kValueGradientHessian (else 0), and
+  // sigma''(b_j) under kValueGradientHessian (else 0): the constrained terms.
   Eigen::VectorXd sigma_at_origin_;
   Eigen::VectorXd slope_at_origin_;
+  Eigen::VectorXd curvature_at_origin_;
+  Eigen::MatrixXd quadratic_;  // n x n
 };
 
 template <typename T>
 T ValueModel::Value(const T* x) const {
   const Activation a = options_.activation;
   const double s = options_.slope;
-  T v = T(0.0);
+  T v = QuadraticValue(x);
   for (int j = 0; j < num_hidden(); ++j) {
     const T z = PreActivation(j, x);
     const T wx = z - biases_[j];
-    v += beta_[j] * (ActivationValue(a, s, z) - sigma_at_origin_[j] - slope_at_origin_[j] * wx);
+    v += beta_[j] * (ActivationValue(a, s, z) - sigma_at_origin_[j] -
+                     wx * (slope_at_origin_[j] + 0.5 * curvature_at_origin_[j] * wx));
   }
   return v;
 }
@@ -130,9 +165,14 @@ template <typename T>
 void ValueModel::Gradient(const T* x, T* vx) const {
   const Activation a = options_.activation;
   const double s = options_.slope;
-  for (int i = 0; i < num_states(); ++i) vx[i] = T(0.0);
+  for (int i = 0; i < num_states(); ++i) {
+    vx[i] = T(0.0);
+    for (int k = 0; k < num_states(); ++k) vx[i] += 2.0 * quadratic_(i, k) * x[k];
+  }
   for (int j = 0; j < num_hidden(); ++j) {
-    const T d = beta_[j] * (ActivationDerivative(a, s, PreActivation(j, x)) - slope_at_origin_[j]);
+    const T z = PreActivation(j, x);
+    const T d = beta_[j] * (ActivationDerivative(a, s, z) - slope_at_origin_[j] -
+                            curvature_at_origin_[j] * (z - biases_[j]));
     for (int i = 0; i < num_states(); ++i) vx[i] += d * weights_(j, i);
   }
 }
@@ -145,11 +185,14 @@ void ValueModel::GradientByAutoDiff(const double* x, const T* beta, T* vx) const
   for (int i = 0; i < kNumStates; ++i) xj[i] = XJet(x[i], i);
   const Activation a = options_.activation;
   const double s = options_.slope;
-  for (int i = 0; i < kNumStates; ++i) vx[i] = T(0.0);
+  // The quadratic part does not depend on beta: its gradient enters as a constant.
+  const XJet quadratic = QuadraticValue(xj);
+  for (int i = 0; i < kNumStates; ++i) vx[i] = T(quadratic.v[i]);
   for (int j = 0; j < num_hidden(); ++j) {
     const XJet z = PreActivation(j, xj);
-    const XJet phi =
-        ActivationValue(a, s, z) - sigma_at_origin_[j] - slope_at_origin_[j] * (z - biases_[j]);
+    const XJet wx = z - biases_[j];
+    const XJet phi = ActivationValue(a, s, z) - sigma_at_origin_[j] -
+                     wx * (slope_at_origin_[j] + 0.5 * curvature_at_origin_[j] * wx);
     for (int i = 0; i < kNumStates; ++i) vx[i] += beta[j] * phi.v[i];
   }
 }

@@ -118,102 +118,37 @@ struct RealisedCost {
   bool finite = false;
 };
 
-// RK4 of x' = A(x) + B(x) c(x) and the running cost on mesh t, each interval cut into substeps.
-template <typename Problem, typename Controller>
-double IntegrateClosedLoop(const Problem& problem, const Controller& controller,
-                           const ControlLaw<Problem::kNumControls>& law,
-                           const std::vector<double>& t, int substeps, const double* x0,
-                           double* final_state, bool* finite) {
-  constexpr int n = Problem::kNumStates;
-  constexpr int m = Problem::kNumControls;
-  // The state and the accumulated cost, integrated together.
-  auto rhs = [&](const double* s, double* ds) {
-    double u[m];
-    controller(s, u);
-    Dynamics(problem, s, u, ds);
-    ds[n] = problem.StateCost(s) + law.Cost(u);
-  };
-  double s[n + 1];
-  std::copy(x0, x0 + n, s);
-  s[n] = 0;
-  *finite = true;
-  for (size_t k = 0; k + 1 < t.size() && *finite; ++k) {
-    const double h = (t[k + 1] - t[k]) / substeps;
-    for (int j = 0; j < substeps; ++j) {
-      double k1[n + 1], k2[n + 1], k3[n + 1], k4[n + 1], y[n + 1];
-      rhs(s, k1);
-      for (int i = 0; i <= n; ++i) y[i] = s[i] + 0.5 * h * k1[i];
-      rhs(y, k2);
-      for (int i = 0; i <= n; ++i) y[i] = s[i] + 0.5 * h * k2[i];
-      rhs(y, k3);
-      for (int i = 0; i <= n; ++i) y[i] = s[i] + h * k3[i];
-      rhs(y, k4);
-      for (int i = 0; i <= n; ++i) s[i] += h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
-    }
-    for (int i = 0; i <= n; ++i) *finite = *finite && std::isfinite(s[i]);
-  }
-  std::copy(s, s + n, final_state);
-  return s[n];
-}
-
+// The closed loop's realised cost on mesh t (SimulateOnMesh), with the tail x(T)^T P x(T). A
+// run that blows up or leaves |x|_inf <= bound costs infinitely much.
 template <typename Problem, typename Controller>
 RealisedCost ClosedLoopCost(const Problem& problem, const Controller& controller,
                             const LqrTerminal& lqr, const std::vector<double>& t, int substeps,
-                            const double* x0, double convergence_ratio) {
+                            const double* x0, double convergence_ratio, double bound) {
   constexpr int n = Problem::kNumStates;
-  const ControlLaw<Problem::kNumControls> law = MakeControlLaw(problem);
   const Eigen::Map<const Eigen::Matrix<double, n, 1>> start(x0);
   RealisedCost out;
-  Eigen::Matrix<double, n, 1> end;
-  bool finite = false;
-  const double fine =
-      IntegrateClosedLoop(problem, controller, law, t, substeps, x0, end.data(), &finite);
-  // A closed loop that blows up costs infinitely much.
   out.cost = std::numeric_limits<double>::infinity();
-  if (!finite) return out;
-  const double tail = end.dot(lqr.p * end);
-  out.finite = std::isfinite(tail);
-  out.cost = fine + tail;
-  out.converged = tail <= convergence_ratio * start.dot(lqr.p * start);
-  if (substeps >= 2) {
-    Eigen::Matrix<double, n, 1> coarse_end;
-    bool coarse_finite = false;
-    const double coarse = IntegrateClosedLoop(problem, controller, law, t, substeps / 2, x0,
-                                              coarse_end.data(), &coarse_finite);
-    out.error = coarse_finite ? std::abs(coarse + coarse_end.dot(lqr.p * coarse_end) - out.cost)
-                              : kNaN;
-  }
+  auto cost_of = [&](int steps, bool* ok) {
+    const Trajectory run = SimulateOnMesh(problem, controller, x0, t, steps, bound);
+    *ok = run.completed;
+    if (!run.completed) return std::numeric_limits<double>::infinity();
+    const Eigen::Map<const Eigen::Matrix<double, n, 1>> end(run.final_state(n));
+    const double tail = end.dot(lqr.p * end);
+    out.converged = tail <= convergence_ratio * start.dot(lqr.p * start);
+    return run.cost.back() + tail;
+  };
+  bool ok = false;
+  const double coarse = cost_of(substeps / 2, &ok);
+  const double fine = cost_of(substeps, &out.finite);
+  if (!out.finite) return out;
+  out.cost = fine;
+  out.error = ok ? std::abs(fine - coarse) : kNaN;
   return out;
 }
 
-// The closed loop sampled on the nodes of t, as a start guess for the optimiser.
-template <typename Problem, typename Controller>
-TrajectoryGuess ClosedLoopGuess(const Problem& problem, const Controller& controller,
-                                const std::vector<double>& t, int substeps, const double* x0) {
-  constexpr int n = Problem::kNumStates;
-  constexpr int m = Problem::kNumControls;
-  const ControlLaw<m> law = MakeControlLaw(problem);
-  TrajectoryGuess guess;
-  guess.t = t;
-  guess.x.assign(x0, x0 + n);
-  std::vector<double> x(x0, x0 + n);
-  for (size_t k = 0; k < t.size(); ++k) {
-    double u[m];
-    controller(x.data(), u);
-    guess.u.insert(guess.u.end(), u, u + m);
-    if (k + 1 == t.size()) break;
-    const std::vector<double> step = {t[k], t[k + 1]};
-    double end[n];
-    bool finite = false;
-    IntegrateClosedLoop(problem, controller, law, step, substeps, x.data(), end, &finite);
-    if (!finite) {
-      guess.t.resize(k + 1);
-      return guess;
-    }
-    x.assign(end, end + n);
-    guess.x.insert(guess.x.end(), end, end + n);
-  }
-  return guess;
+// A trajectory as an optimiser's start guess.
+inline TrajectoryGuess GuessFrom(const Trajectory& run) {
+  return TrajectoryGuess{run.t, run.x, run.u};
 }
 
 // The LQR law u = -K x, limited like the problem's controls (simulation.h's LqrController).
@@ -253,18 +188,22 @@ StartVerification VerifyStart(const Problem& problem, const Policy<Problem>& pol
   out.optimizer_message = opt.message;
   const auto learned = [&policy](const double* x, double* u) { policy.Control(x, u); };
   const LimitedLqr<n, m> lqr_law{lqr.k, GetControlLimits(problem)};
+  // A closed loop that strays beyond 1e3 times the start's scale has diverged.
+  double bound = 1;
+  for (int i = 0; i < n; ++i) bound = std::max(bound, std::abs(x0[i]));
+  bound *= 1e3;
   if (opt.success) {
     // The closed loops run over twice the optimiser's horizon: slower controllers need longer
     // to come home, and the tail x^T P x is only right near the origin.
     const std::vector<double> mesh = ExtendMesh(opt.t, 2 * opt.horizon);
     RealisedCost learned_cost = ClosedLoopCost(problem, learned, lqr, mesh, options.substeps, x0,
-                                               options.convergence_ratio);
+                                               options.convergence_ratio, bound);
     // Beating the optimum by more than its own error bar means the optimiser sits in a local
     // minimum the learned closed loop avoids.
     if (learned_cost.finite &&
         learned_cost.cost < opt.cost - 2 * opt.error_estimate - kCostTieTolerance * opt.cost) {
       const TrajectoryGuess guess =
-          ClosedLoopGuess(problem, learned, opt.t, options.substeps, x0);
+          GuessFrom(SimulateOnMesh(problem, learned, x0, opt.t, options.substeps, bound));
       TrajectoryOptimum better = OptimizeTrajectory(problem, x0, options.optimizer, &guess);
       if (better.success && better.cost < opt.cost) {
         opt = std::move(better);
@@ -280,7 +219,7 @@ StartVerification VerifyStart(const Problem& problem, const Policy<Problem>& pol
     out.j_learned_error = learned_cost.error;
     out.learned_converged = learned_cost.converged;
     const RealisedCost lqr_cost = ClosedLoopCost(problem, lqr_law, lqr, mesh, options.substeps,
-                                                 x0, options.convergence_ratio);
+                                                 x0, options.convergence_ratio, bound);
     out.j_lqr = lqr_cost.cost;
     out.lqr_converged = lqr_cost.converged;
     if (out.j_opt > 0) {
