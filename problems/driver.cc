@@ -49,6 +49,9 @@ DEFINE_double(regularization, kDefaults.regularization, "lambda of the paper's l
 DEFINE_double(residual_tolerance, kDefaults.residual_tolerance,
               "Stop the refinement once the RMS HJB residual is at most this times the RMS of "
               "r(x) over the points (0: off).");
+DEFINE_double(stall_tolerance, kDefaults.stall_tolerance,
+              "Stop the refinement (converged) once the cost fell by less than this, relative, "
+              "over the last two accepted steps (0: off).");
 DEFINE_string(jacobian, xtfc::JacobianTypeToString(kDefaults.jacobian), "Residual Jacobian: structured (envelope theorem) or "
                                       "autodiff (DynamicAutoDiffCostFunction).");
 DEFINE_bool(whiten, kDefaults.whiten, "Refine in whitened coordinates beta = S^-1 R^-1 gamma "
@@ -107,6 +110,31 @@ DEFINE_double(ode_abs_tolerance, 1e-6, "Dormand-Prince absolute error tolerance.
 DEFINE_double(ode_rel_tolerance, 1e-6, "Dormand-Prince relative error tolerance.");
 DEFINE_double(convergence_tolerance, 1e-3, "A trajectory has converged when |x(horizon)| is "
                                            "at most this.");
+// The training region.
+DEFINE_string(training_region, xtfc::TrainingRegionToString(kDefaults.region.type),
+              "Where the HJB is enforced: domain (the box), or trajectories (the box and the "
+              "states its learned closed loops visit outside it).");
+DEFINE_int32(region_rounds, kDefaults.region.rounds,
+             "Solves in all with --training_region=trajectories: the domain, then each with the "
+             "last closed loop's states outside the region added.");
+DEFINE_int32(region_starts, kDefaults.region.starts,
+             "Closed-loop starts on the domain's boundary for the region (0: the 2^n corners "
+             "and 16 per state).");
+DEFINE_double(region_point_share, kDefaults.region.point_share,
+              "Collocation points added around those states, as a share of --num_points.");
+// Verification against trajectory optimisation.
+DEFINE_int32(verify_starts, 0, "Starts spread over the domain, corners first, at which V and the "
+                               "closed loop are checked against trajectory optimisation (0: off).");
+DEFINE_int32(verify_threads, 2, "Threads for --verify_starts (results do not depend on it).");
+DEFINE_double(verify_tolerance, xtfc::TrajectoryOptimizerOptions().tolerance,
+              "Relative change of the optimal cost at which the verifier's mesh refinement and "
+              "horizon doubling stop.");
+// Verdicts.
+DEFINE_double(fit_tolerance, 1e-2, "Loose fit (exit 4) above this rms HJB residual relative to "
+                                   "the rms running cost on the validation points.");
+DEFINE_double(cost_gap_tolerance, 1e-2,
+              "Closed loop contradicts V (exit 5) when the median |J - V| / V over the closed-loop "
+              "starts (and the verified starts) is above this.");
 // Outputs.
 DEFINE_string(output_dir, "", "Directory for summary.json, loss_history.csv, value_grid.csv, "
                               "trajectories.csv.");
@@ -158,6 +186,12 @@ bool WriteAll(const std::vector<std::pair<std::string, std::string>>& files, std
 nlohmann::json NumberOrNull(bool known, double value) {
   if (!known || !std::isfinite(value)) return nullptr;
   return value;
+}
+
+nlohmann::json VectorJson(const Eigen::VectorXd& v) {
+  nlohmann::json out = nlohmann::json::array();
+  for (int i = 0; i < v.size(); ++i) out.push_back(v[i]);
+  return out;
 }
 
 // This program's flags, not gflags' or glog's own.
@@ -215,7 +249,149 @@ nlohmann::json ClosedLoopJson(const RunRecord& r) {
           {"max_control_violation", c.max_control_violation},
           {"median_cost_gap", NumberOrNull(true, c.median_cost_gap)},
           {"mean_cost_ratio_vs_lqr", NumberOrNull(true, c.mean_cost_ratio_vs_lqr)},
-          {"lqr_converged_fraction", NumberOrNull(true, c.lqr_converged_fraction)}};
+          {"lqr_converged_fraction", NumberOrNull(true, c.lqr_converged_fraction)},
+          {"worse_than_lqr", c.worse_than_lqr}};
+}
+
+// What the run's own checks say of the result, most severe first (driver.h's exit codes).
+struct Verdict {
+  int code = kSuccess;
+  std::vector<std::string> messages;
+  double fit_ratio = 0;  // rms HJB residual / rms r(x) on the validation points
+};
+
+Verdict Judge(const RunRecord& r) {
+  Verdict v;
+  std::ostringstream out;
+  out << std::setprecision(3);
+  auto add = [&](int code, const std::string& message) {
+    v.messages.push_back(message);
+    // 3 (a wrong branch) outranks 5 (a controller that contradicts V), which outranks 4.
+    auto rank = [](int c) { return c == kNotStabilising ? 3 : c == kClosedLoopContradicts ? 2 : 1; };
+    if (v.code == kSuccess || rank(code) > rank(v.code)) v.code = code;
+  };
+  auto text = [&](auto&&... parts) {
+    out.str("");
+    (out << ... << parts);
+    return out.str();
+  };
+  if (!r.stability.stabilising) {
+    add(kNotStabilising, "not the stabilising solution of the HJB: " + r.stability.message);
+  }
+  const ClosedLoopReport& c = r.closed_loop.report;
+  if (c.trajectories > 0 && !(c.median_cost_gap <= FLAGS_cost_gap_tolerance)) {
+    add(kClosedLoopContradicts,
+        text("the closed loop contradicts V: median |J - V| / V = ", c.median_cost_gap, " over ",
+             c.trajectories, " starts (--cost_gap_tolerance=", FLAGS_cost_gap_tolerance, ")"));
+  }
+  if (c.worse_than_lqr > 0) {
+    add(kClosedLoopContradicts,
+        text("the learned closed loop does worse than the limited LQR controller from ",
+             c.worse_than_lqr, " of ", c.trajectories, " starts"));
+  }
+  const VerificationSummary& f = r.verification.summary;
+  if (f.starts > 0) {
+    if (f.verified > 0 && !(f.median_value_error <= FLAGS_cost_gap_tolerance)) {
+      add(kClosedLoopContradicts,
+          text("V is off the trajectory optimum: median |V - J_opt| / J_opt = ",
+               f.median_value_error, " over ", f.verified, " verified starts"));
+    }
+    if (f.learned_worse_than_lqr > 0) {
+      add(kClosedLoopContradicts,
+          text("against trajectory optimisation, the learned closed loop does worse than the "
+               "limited LQR controller from ", f.learned_worse_than_lqr, " of ", f.verified,
+               " starts"));
+    }
+  }
+  v.fit_ratio = r.validation.rms_residual / std::max(r.validation_state_cost_rms, 1e-300);
+  if (!(v.fit_ratio <= FLAGS_fit_tolerance)) {
+    add(kLooseFit, text("loose fit: the rms HJB residual is ", v.fit_ratio,
+                        " of the rms running cost on the validation points (--fit_tolerance=",
+                        FLAGS_fit_tolerance, ")"));
+  }
+  // Out of iterations while the cost still fell: at a floor (the last two iterations gained
+  // less than --stall_tolerance) the iterations were idle, not short.
+  const std::vector<IterationRecord>& h = r.summary.history;
+  const bool still_falling =
+      h.size() < 3 || h[h.size() - 3].cost - h.back().cost > FLAGS_stall_tolerance * h[h.size() - 3].cost;
+  if (r.summary.refined && r.summary.ceres.termination_type == ceres::NO_CONVERGENCE &&
+      still_falling) {
+    add(kLooseFit, text("the refinement did not converge in ", r.summary.iterations,
+                        " iterations (cost ", r.summary.initial_cost, " -> ",
+                        r.summary.final_cost, "; raise --max_num_iterations)"));
+  }
+  return v;
+}
+
+nlohmann::json VerificationJson(const RunRecord& r) {
+  const VerificationSummary& f = r.verification.summary;
+  return {{"starts", f.starts},
+          {"verified", f.verified},
+          {"optimizer_failures", f.optimizer_failures},
+          {"reoptimized", f.reoptimized},
+          {"median_value_error", NumberOrNull(true, f.median_value_error)},
+          {"max_value_error", NumberOrNull(true, f.max_value_error)},
+          {"median_learned_gap", NumberOrNull(true, f.median_learned_gap)},
+          {"max_learned_gap", NumberOrNull(true, f.max_learned_gap)},
+          {"median_lqr_gap", NumberOrNull(true, f.median_lqr_gap)},
+          {"max_lqr_gap", NumberOrNull(true, f.max_lqr_gap)},
+          {"learned_worse_than_lqr", f.learned_worse_than_lqr},
+          {"learned_not_converged", f.learned_not_converged},
+          {"max_j_opt_error", NumberOrNull(true, f.max_j_opt_error)},
+          {"tolerance", r.verify_options.optimizer.tolerance},
+          {"seconds", f.seconds}};
+}
+
+nlohmann::json RegionJson(const RunRecord& r) {
+  const SolverSummary& s = r.summary;
+  return {{"type", TrainingRegionToString(r.options.region.type)},
+          {"lower", VectorJson(s.training_lower)},
+          {"upper", VectorJson(s.training_upper)},
+          {"rounds", s.region_rounds},
+          {"trajectory_points", s.region_points},
+          {"closed_loop_runs", s.region_trajectories},
+          {"closed_loop_states_outside", s.region_states_outside},
+          {"closed_loop_diverged", s.region_diverged},
+          {"closed_loop_unsettled", s.region_unsettled},
+          {"closed_loop_median_gap", NumberOrNull(true, s.region_median_gap)},
+          {"closed_loop_max_gap", NumberOrNull(true, s.region_max_gap)},
+          {"seconds", s.region_seconds},
+          {"note", s.region_note}};
+}
+
+std::string VerificationCsv(const RunRecord& r) {
+  std::ostringstream out;
+  out << std::setprecision(12) << "id";
+  for (int i = 0; i < r.num_states; ++i) out << ",x" << i + 1;
+  out << ",j_opt,j_opt_error,optimizer_converged,horizon,intervals,value,value_error,j_learned,"
+         "learned_gap,learned_converged,j_lqr,lqr_gap,lqr_converged,reoptimized,seconds\n";
+  auto number = [&](double value) {
+    if (std::isfinite(value)) out << value;
+    else if (std::isinf(value)) out << (value > 0 ? "inf" : "-inf");
+  };
+  for (size_t k = 0; k < r.verification.starts.size(); ++k) {
+    const StartVerification& v = r.verification.starts[k];
+    out << k;
+    for (int i = 0; i < r.num_states; ++i) out << "," << v.x0[i];
+    for (double value : {v.j_opt, v.j_opt_error}) {
+      out << ",";
+      number(value);
+    }
+    out << "," << v.optimizer_converged << ",";
+    number(v.horizon);
+    out << "," << v.intervals;
+    for (double value : {v.value, v.value_error, v.j_learned, v.learned_gap}) {
+      out << ",";
+      number(value);
+    }
+    out << "," << v.learned_converged;
+    for (double value : {v.j_lqr, v.lqr_gap}) {
+      out << ",";
+      number(value);
+    }
+    out << "," << v.lqr_converged << "," << v.reoptimized << "," << v.seconds << "\n";
+  }
+  return out.str();
 }
 
 std::string SummaryJson(const RunRecord& r) {
@@ -277,6 +453,16 @@ std::string SummaryJson(const RunRecord& r) {
                                                              st.hessian_mismatch)},
                     {"message", st.message}};
   j["closed_loop"] = ClosedLoopJson(r);
+  j["training_region"] = RegionJson(r);
+  j["sublevel_set"] = {{"level", NumberOrNull(true, r.sublevel.level)},
+                       {"domain_points", r.sublevel.domain_points},
+                       {"domain_fraction", r.sublevel.domain_fraction},
+                       {"not_decreasing", r.sublevel.not_decreasing}};
+  if (r.verify_starts.rows() > 0) j["verification"] = VerificationJson(r);
+  const Verdict verdict = Judge(r);
+  j["verdict"] = {{"exit_code", verdict.code},
+                  {"messages", verdict.messages},
+                  {"fit_ratio", NumberOrNull(true, verdict.fit_ratio)}};
   return j.dump(2) + "\n";
 }
 
@@ -479,8 +665,16 @@ bool OptionsFromFlags(SolverOptions* options, std::string* error) {
   options->policy_iterations = FLAGS_policy_iterations;
   options->regularization = FLAGS_regularization;
   options->residual_tolerance = FLAGS_residual_tolerance;
+  options->stall_tolerance = FLAGS_stall_tolerance;
   options->whiten = FLAGS_whiten;
   options->whitening_floor = FLAGS_whitening_floor;
+  if (!StringToTrainingRegion(FLAGS_training_region, &options->region.type)) {
+    *error = BadChoice("training_region", FLAGS_training_region, "domain, trajectories");
+    return false;
+  }
+  options->region.rounds = FLAGS_region_rounds;
+  options->region.starts = FLAGS_region_starts;
+  options->region.point_share = FLAGS_region_point_share;
   if (!StringToJacobianType(FLAGS_jacobian, &options->jacobian)) {
     *error = BadChoice("jacobian", FLAGS_jacobian, "structured, autodiff");
     return false;
@@ -582,6 +776,37 @@ bool SimulationFromFlags(SimulationOptions* options, std::string* error) {
   if (!options->IsValid(&reason)) {
     *error = "--" + reason;
     return false;
+  }
+  return true;
+}
+
+bool VerificationFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
+                           VerificationOptions* options, PointMatrix* starts, std::string* error) {
+  if (FLAGS_verify_starts < 0 || FLAGS_verify_starts > 100000) {
+    *error = "--verify_starts: must be in [0, 100000], got " + std::to_string(FLAGS_verify_starts);
+    return false;
+  }
+  options->num_threads = FLAGS_verify_threads;
+  options->optimizer.tolerance = FLAGS_verify_tolerance;
+  std::string reason;
+  if (!options->IsValid(&reason)) {
+    // The library names its options; these are the flags that set them.
+    if (reason.rfind("num_threads", 0) == 0) reason = "--verify_threads: " + reason;
+    else if (reason.rfind("tolerance", 0) == 0) reason = "--verify_tolerance: " + reason;
+    *error = reason;
+    return false;
+  }
+  for (const auto& [flag, value] : {std::pair<const char*, double>{"fit_tolerance",
+                                                                   FLAGS_fit_tolerance},
+                                    {"cost_gap_tolerance", FLAGS_cost_gap_tolerance}}) {
+    if (!(std::isfinite(value) && value > 0)) {
+      *error = std::string("--") + flag + ": must be positive and finite";
+      return false;
+    }
+  }
+  starts->resize(0, lower.size());
+  if (FLAGS_verify_starts > 0) {
+    *starts = SpreadPoints(lower, upper, FLAGS_verify_starts, DeriveSeed(FLAGS_seed, 8));
   }
   return true;
 }
@@ -705,12 +930,43 @@ int Report(const RunRecord& r) {
         << "%)\n"
         << "  control violation  " << c.max_control_violation << "\n"
         << "  median |J - V|/V   " << c.median_cost_gap << "\n"
-        << "  mean J / J_lqr     " << c.mean_cost_ratio_vs_lqr << "\n";
+        << "  mean J / J_lqr     " << c.mean_cost_ratio_vs_lqr << " (worse than LQR from "
+        << c.worse_than_lqr << ")\n";
+  }
+  if (o.region.type == TrainingRegion::kTrajectories) {
+    out << "training region      " << s.region_rounds << " solve(s), box [";
+    for (int i = 0; i < s.training_lower.size(); ++i) {
+      out << (i ? ", " : "") << s.training_lower[i] << " .. " << s.training_upper[i];
+    }
+    out << "], " << s.region_points << " trajectory points\n"
+        << "  closed loop        " << s.region_trajectories << " runs from the boundary, "
+        << s.region_states_outside << " states outside the box, " << s.region_diverged
+        << " diverged, median |J - V|/V " << s.region_median_gap << "\n";
+    if (!s.region_note.empty()) out << "  note               " << s.region_note << "\n";
+  }
+  out << "sublevel set         V <= " << r.sublevel.level << " inside the domain: "
+      << 100 * r.sublevel.domain_fraction << "% of it";
+  if (r.sublevel.not_decreasing > 0) {
+    out << " (V does not decrease at " << r.sublevel.not_decreasing << " of its points)";
+  }
+  out << "\n";
+  const VerificationSummary& f = r.verification.summary;
+  if (f.starts > 0) {
+    out << "verification against trajectory optimisation, " << f.starts << " starts, "
+        << f.seconds << " s\n"
+        << "  verified           " << f.verified << " (optimiser error <= " << f.max_j_opt_error
+        << " of J_opt)\n"
+        << "  |V - J_opt|/J_opt  median " << f.median_value_error << ", max "
+        << f.max_value_error << "\n"
+        << "  (J - J_opt)/J_opt  median " << f.median_learned_gap << ", max "
+        << f.max_learned_gap << " (limited LQR: median " << f.median_lqr_gap << ", max "
+        << f.max_lqr_gap << ")\n"
+        << "  worse than LQR     " << f.learned_worse_than_lqr << " starts\n";
   }
   std::cout << out.str();
-  if (!st.stabilising) {
-    std::cerr << "warning: the result is not the stabilising solution of the HJB: " << st.message
-              << "\n";
+  const Verdict verdict = Judge(r);
+  for (const std::string& message : verdict.messages) {
+    std::cerr << "verdict: " << message << "\n";
   }
   // Local stability at the origin does not make the policy good everywhere: say so when closed-
   // loop runs from the domain fail.
@@ -731,6 +987,9 @@ int Report(const RunRecord& r) {
     if (r.closed_loop.report.trajectories > 0) {
       files.push_back({dir + "trajectories.csv", TrajectoriesCsv(r)});
     }
+    if (r.verify_starts.rows() > 0) {
+      files.push_back({dir + "verification.csv", VerificationCsv(r)});
+    }
     if (!WriteAll(files, &error)) return Fail("--output_dir: " + error);
     std::cout << "wrote " << files.size() << " files to " << dir << "\n";
   }
@@ -741,13 +1000,15 @@ int Report(const RunRecord& r) {
     saved.training_settings = FlagValues(false);
     saved.domain_lower = r.domain_lower;
     saved.domain_upper = r.domain_upper;
+    saved.training_lower = s.training_lower;
+    saved.training_upper = s.training_upper;
     saved.num_controls = r.num_controls;
     saved.model = r.model;
     std::string error;
     if (!SaveModel(FLAGS_save_model, saved, &error)) return Fail("--save_model: " + error);
     std::cout << "saved the model to " << FLAGS_save_model << "\n";
   }
-  return st.stabilising ? kSuccess : kNotStabilising;
+  return verdict.code;
 }
 
 }  // namespace xtfc::driver

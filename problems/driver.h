@@ -10,7 +10,11 @@
 // (where known) exact policies (trajectories.csv), and --save_model writes the trained model.
 //
 // Exit codes: 0 success; 1 bad input (flags, problem, output directory); 2 the solve failed;
-// 3 the result is not the stabilising solution of the HJB (outputs are still written).
+// 3 the result is not the stabilising solution of the HJB (a wrong branch); 5 the learned closed
+// loop contradicts V (median |J - V| / V over --cost_gap_tolerance) or costs more than the
+// limited LQR controller; 4 a loose fit (rms HJB residual over --fit_tolerance of the rms
+// running cost) or a refinement that did not converge. With several, the first in the order
+// 3, 5, 4; outputs are written in every one of them.
 
 #ifndef XTFC_PROBLEMS_DRIVER_H_
 #define XTFC_PROBLEMS_DRIVER_H_
@@ -24,7 +28,14 @@
 
 namespace xtfc::driver {
 
-enum ExitCode { kSuccess = 0, kBadInput = 1, kSolveFailed = 2, kNotStabilising = 3 };
+enum ExitCode {
+  kSuccess = 0,
+  kBadInput = 1,
+  kSolveFailed = 2,
+  kNotStabilising = 3,
+  kLooseFit = 4,
+  kClosedLoopContradicts = 5,
+};
 
 // Parses the command line (gflags) and starts glog. Unknown flags exit with a message.
 void Init(const char* usage, int* argc, char*** argv);
@@ -99,11 +110,21 @@ struct RunRecord {
   Eigen::MatrixXd validation_values;  // Validate()'s per-point columns
   PointMatrix starts;                 // closed-loop starts: --x0, then the Monte Carlo ones
   MonteCarloResult closed_loop;
+  SublevelReport sublevel;            // inside the domain, judged on validation_points
+  double validation_state_cost_rms = 0;  // rms r(x) on validation_points: the residual's scale
+  // Against trajectory optimisation (--verify_starts > 0).
+  VerificationOptions verify_options;
+  PointMatrix verify_starts;
+  VerificationReport verification;
 };
 
 // Flags to options; false with "--flag: reason".
 bool OptionsFromFlags(SolverOptions* options, std::string* error);
 bool SimulationFromFlags(SimulationOptions* options, std::string* error);
+// --verify_* flags; starts gets --verify_starts points spread over the domain (corners first),
+// none when it is 0.
+bool VerificationFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
+                           VerificationOptions* options, PointMatrix* starts, std::string* error);
 // --x0 (default 0.9 times the domain's upper corner) and --mc_trajectories seeded uniform
 // starts in the domain.
 bool StartsFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
@@ -131,6 +152,10 @@ int Run(const std::string& name, const Problem& problem) {
   if (!StartsFromFlags(record.domain_lower, record.domain_upper, &record.starts, &error)) {
     return Fail(error);
   }
+  if (!VerificationFromFlags(record.domain_lower, record.domain_upper, &record.verify_options,
+                             &record.verify_starts, &error)) {
+    return Fail(error);
+  }
   if (!PrepareOutputs(&error)) return Fail(error);
 
   if (!Solve(problem, record.options, &record.model, &record.summary)) {
@@ -141,8 +166,23 @@ int Run(const std::string& name, const Problem& problem) {
                                               record.options.model.seed);
   record.validation =
       Validate(problem, record.model, record.validation_points, &record.validation_values);
+  double sum = 0;
+  for (int i = 0; i < record.validation_points.rows(); ++i) {
+    const double r = problem.StateCost(record.validation_points.row(i).data());
+    sum += r * r;
+  }
+  record.validation_state_cost_rms =
+      std::sqrt(sum / std::max<Eigen::Index>(1, record.validation_points.rows()));
   record.stability = CheckStability(problem, record.model);
   record.closed_loop = RunMonteCarlo(problem, record.model, record.starts, record.simulation);
+  // Inside the domain: the training box of a trajectory region also holds corners no collocation
+  // point reached, where V extrapolates.
+  record.sublevel = SublevelSet(problem, record.model, record.domain_lower, record.domain_upper,
+                                record.validation_points);
+  if (record.verify_starts.rows() > 0) {
+    record.verification =
+        Verify(problem, record.model, record.verify_starts, record.verify_options);
+  }
   return Report(record);
 }
 

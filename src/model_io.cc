@@ -80,6 +80,11 @@ bool SaveModel(const std::string& path, const SavedModel& saved, std::string* er
   j["num_hidden"] = model.num_hidden();
   j["domain"] = {{"lower", VectorToJson(saved.domain_lower)},
                  {"upper", VectorToJson(saved.domain_upper)}};
+  const bool trained = saved.training_lower.size() == saved.domain_lower.size() &&
+                       saved.training_upper.size() == saved.domain_upper.size();
+  j["training_box"] = {
+      {"lower", VectorToJson(trained ? saved.training_lower : saved.domain_lower)},
+      {"upper", VectorToJson(trained ? saved.training_upper : saved.domain_upper)}};
   j["activation"] = ActivationToString(o.activation);
   j["slope"] = o.slope;
   j["origin_constraint"] = OriginConstraintToString(o.origin_constraint);
@@ -195,6 +200,16 @@ bool LoadModel(const std::string& path, SavedModel* saved, std::string* error) {
       !JsonToVector(j["domain"]["lower"], "domain.lower", n, &saved->domain_lower, &reason) ||
       !JsonToVector(j["domain"]["upper"], "domain.upper", n, &saved->domain_upper, &reason)) {
     return fail(reason.empty() ? "missing 'domain'" : reason);
+  }
+  saved->training_lower = saved->domain_lower;
+  saved->training_upper = saved->domain_upper;
+  if (j.contains("training_box")) {
+    const json& box = j["training_box"];
+    if (!box.is_object() || !box.contains("lower") || !box.contains("upper") ||
+        !JsonToVector(box["lower"], "training_box.lower", n, &saved->training_lower, &reason) ||
+        !JsonToVector(box["upper"], "training_box.upper", n, &saved->training_upper, &reason)) {
+      return fail(reason.empty() ? "'training_box' must have 'lower' and 'upper'" : reason);
+    }
   }
   if (!j.contains("problem_parameters") ||
       !JsonToMap(j["problem_parameters"], "problem_parameters", &saved->problem_parameters,

@@ -103,6 +103,11 @@ bool SolverOptions::IsValid(std::string* error) const {
     return false;
   }
   if (!CheckTolerance("whitening_floor", whitening_floor, error)) return false;
+  if (!CheckTolerance("stall_tolerance", stall_tolerance, error)) return false;
+  if (!(stall_tolerance < 1)) {
+    *error = "stall_tolerance must be below 1, got " + std::to_string(stall_tolerance);
+    return false;
+  }
   if (!std::isfinite(whitening_floor) || whitening_floor >= 1) {
     std::ostringstream out;
     out << "whitening_floor must be below 1 (relative to unit columns), got " << whitening_floor;

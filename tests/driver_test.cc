@@ -308,9 +308,15 @@ TEST_F(DriverTest, DetumblingAccuracyAndClosedLoop) {
             1e-6);
   EXPECT_EQ(j["closed_loop"]["converged_fraction"].get<double>(), 1.0);
 
+  // Under the torque box the learned closed loop does worse than the clipped LQR from some start
+  // (README, "Accuracy without a closed form"): the driver says so and exits 5.
   r = Run(XTFC_DETUMBLING, "--u_max=0.5 --output_dir=" + (dir_ / "limited").string());
-  ASSERT_EQ(r.code, 0) << r.err;
+  ASSERT_EQ(r.code, 5) << r.err;
+  EXPECT_NE(r.err.find("verdict: the learned closed loop does worse than the limited LQR"),
+            std::string::npos) << r.err;
   j = Summary(dir_ / "limited");
+  EXPECT_EQ(j["verdict"]["exit_code"], 5);
+  EXPECT_GT(j["closed_loop"]["worse_than_lqr"].get<int>(), 0);
   EXPECT_TRUE(j["validation"]["max_abs_value_error"].is_null());  // no closed form with limits
   EXPECT_EQ(j["closed_loop"]["converged_fraction"].get<double>(), 1.0);
   EXPECT_LE(j["closed_loop"]["max_control_violation"].get<double>(), 0.0);

@@ -3,8 +3,9 @@
 //
 // The file is JSON: {"format_version": 1, "problem": name, "problem_parameters": {...},
 // "training_settings": {...}, "num_states", "num_controls", "domain": {"lower", "upper"},
-// "activation", "slope", "origin_constraint", "weight_scale", "bias_scale", "seed",
-// "weights" (N rows of n), "biases" (N), "beta" (N)}. Numbers are written with 17 significant
+// "training_box": {"lower", "upper"}, "activation", "slope", "origin_constraint", "weight_scale",
+// "bias_scale", "seed", "weights" (N rows of n), "biases" (N), "beta" (N), "quadratic" (n rows
+// of n)}. Numbers are written with 17 significant
 // digits, so a loaded model reproduces the saved one's V and u bit for bit. The parameters and
 // settings are string maps (flag name -> value): how the problem was built and trained.
 //
@@ -32,6 +33,10 @@ struct SavedModel {
   std::map<std::string, std::string> training_settings;
   Eigen::VectorXd domain_lower;
   Eigen::VectorXd domain_upper;
+  // The training box (SolverSummary::training_lower/upper): where the HJB was enforced. Files
+  // without one load it as the domain.
+  Eigen::VectorXd training_lower;
+  Eigen::VectorXd training_upper;
   int num_controls = 0;
   ValueModel model;
 };

@@ -236,7 +236,13 @@ struct ClosedLoopReport {
   // Of the LQR comparison (NaN where LQR is not available).
   double lqr_converged_fraction = std::numeric_limits<double>::quiet_NaN();
   double mean_cost_ratio_vs_lqr = std::numeric_limits<double>::quiet_NaN();  // mean J / J_lqr
+  // Starts where the learned closed loop did not converge, or costs more than the LQR one by
+  // over kWorseThanLqrMargin relative (0 where LQR is not available).
+  int worse_than_lqr = 0;
 };
+
+// Above the integration error of the closed-loop costs at SimulationOptions' tolerances.
+constexpr double kWorseThanLqrMargin = 1e-3;
 
 struct MonteCarloResult {
   ClosedLoopReport report;
@@ -293,6 +299,12 @@ MonteCarloResult RunMonteCarlo(const Problem& problem, const ValueModel& model,
       lqr_converged += ref.completed && internal::Norm(ref.final_state(n), n) <=
                                             options.convergence_tolerance;
       ratio_sum += traj.cost.back() / ref.cost.back();
+      // Against an LQR run that did not converge either, the costs say nothing.
+      const bool lqr_home = ref.completed && internal::Norm(ref.final_state(n), n) <=
+                                                 options.convergence_tolerance;
+      const bool home = final_norm <= options.convergence_tolerance;
+      report.worse_than_lqr +=
+          lqr_home && (!home || traj.cost.back() > ref.cost.back() * (1 + kWorseThanLqrMargin));
     }
     if (exact) result.exact.push_back(Simulate(problem, exact, x0, options));
   }

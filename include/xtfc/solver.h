@@ -85,6 +85,11 @@ struct SolverOptions {
   // relative function_tolerance never fires at the rounding-noise floor, where the cost keeps
   // falling by a few per cent per iteration; 1e-12 is just above that floor. 0 disables it.
   double residual_tolerance = 1e-12;
+  // Also stop (successfully) once the cost has fallen by less than stall_tolerance, relative,
+  // over the last five accepted steps: at the fit's floor LM only shuffles rounding, and a run
+  // that stopped only at max_num_iterations would read as not converged. (From a poor start
+  // the first accepted steps can gain little before the fast ones: five, not two.) 0: off.
+  double stall_tolerance = 1e-3;
   JacobianType jacobian = JacobianType::kStructured;
   // Refine in whitened coordinates (whitening.h): the refinement's Jacobian becomes
   // near-orthonormal, so the default normal equations (and CGNR) keep full accuracy. Set false
@@ -155,6 +160,7 @@ struct SolverSummary {
   double region_median_gap = 0;  // |J - V| / V over those runs (training_region.h)
   double region_max_gap = 0;
   double region_seconds = 0;  // closed-loop simulation for the region (the solves not included)
+  std::string region_note;    // why the region stayed smaller than the closed loop's reach
 
   // A few lines: the steps' times and costs and Ceres' termination.
   std::string BriefReport() const;
@@ -220,6 +226,32 @@ class CostThreshold : public ceres::IterationCallback {
 
  private:
   double threshold_;
+};
+
+// Ends the minimisation once the cost fell by less than tolerance (relative) over the last
+// kStallSteps accepted steps (SolverOptions::stall_tolerance). Rejected steps do not count: a run of them is
+// the trust region shrinking towards a step that works.
+class StallStop : public ceres::IterationCallback {
+ public:
+  explicit StallStop(double tolerance) : tolerance_(tolerance) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& summary) override {
+    if (summary.iteration > 0 && !summary.step_is_successful) return ceres::SOLVER_CONTINUE;
+    costs_.push_back(summary.cost);
+    const size_t k = costs_.size();
+    if (k > kStallSteps &&
+        !(costs_[k - 1 - kStallSteps] - costs_[k - 1] > tolerance_ * costs_[k - 1 - kStallSteps])) {
+      stalled_ = true;
+      return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    }
+    return ceres::SOLVER_CONTINUE;
+  }
+  bool stalled() const { return stalled_; }
+  static constexpr size_t kStallSteps = 5;
+
+ private:
+  double tolerance_;
+  std::vector<double> costs_;
+  bool stalled_ = false;
 };
 
 class HistoryRecorder : public ceres::IterationCallback {
@@ -442,6 +474,8 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
   ceres_options.callbacks.push_back(&recorder);
   internal::CostThreshold threshold(internal::CostThresholdFor(set, options.residual_tolerance));
   if (options.residual_tolerance > 0) ceres_options.callbacks.push_back(&threshold);
+  internal::StallStop stall(options.stall_tolerance);
+  if (options.stall_tolerance > 0) ceres_options.callbacks.push_back(&stall);
   ceres::Solve(ceres_options, &problem, &summary->ceres);
   if (whiten) *model->mutable_beta() = whitened->CurrentBeta();
   summary->whitened = whiten;
@@ -602,7 +636,9 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
       const TrajectoryTube tube =
           SampleTrajectoryTube(problem, *model, domain_lower, domain_upper, options.region, extra,
                                DeriveSeed(options.sampling_seed, 100 + round));
-      if (tube.states_outside == 0) break;
+      // Nothing to gain where no trajectory leaves, or where V and its closed loop already agree
+      // to the closed-loop integration's accuracy.
+      if (tube.states_outside == 0 || tube.max_gap <= 1e-6) break;
       PointMatrix grown(domain_points.rows() + tube.points.rows(), n);
       grown << domain_points, tube.points;
       // The features keep the domain's scale: drawn for the larger box, the same neurons spread
@@ -628,9 +664,8 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
         *model = previous;
         *summary = previous_summary;
         summary->total_seconds = seconds;
-        summary->refinement_note = "the training region was not grown: with the closed loop's "
-                                   "states outside the domain, V and the closed loop's cost "
-                                   "agreed less";
+        summary->region_note = "not grown: with the closed loop's states outside the domain "
+                               "added, V and the closed loop's cost agreed less";
         break;
       }
       points = grown;

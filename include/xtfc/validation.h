@@ -181,6 +181,55 @@ StabilityReport CheckStability(const Problem& problem, const ValueModel& model) 
   return report;
 }
 
+// The largest sublevel set {V <= c} inside the training box: c is the least V on the box's
+// boundary, so the connected part of {V <= c} around the origin lies in the box. Where the
+// learned V decreases along the learned closed loop (dV/dt = Vx . f(x, u(x)) < 0), starts inside
+// stay inside, so their trajectories never leave the region where the HJB was enforced.
+struct SublevelReport {
+  double level = 0;            // c
+  int domain_points = 0;       // domain sample points checked
+  double domain_fraction = 0;  // share of them with V <= c
+  // Of those with V <= c (and x != 0): where V does not decrease along the closed loop.
+  int not_decreasing = 0;
+};
+
+// boundary_samples points on the box's boundary (its corners first) give c; domain_points are
+// the states the domain is judged by (e.g. ValidationPoints).
+template <typename Problem>
+SublevelReport SublevelSet(const Problem& problem, const ValueModel& model,
+                           const Eigen::VectorXd& box_lower, const Eigen::VectorXd& box_upper,
+                           const PointMatrix& domain_points, int boundary_samples = 20000,
+                           uint64_t seed = 1) {
+  constexpr int n = Problem::kNumStates;
+  const Policy<Problem> policy(problem, model);
+  SublevelReport report;
+  report.level = std::numeric_limits<double>::infinity();
+  const PointMatrix boundary = BoundaryPoints(box_lower, box_upper, boundary_samples, seed);
+  for (int i = 0; i < boundary.rows(); ++i) {
+    report.level = std::min(report.level, model.Value(boundary.row(i).data()));
+  }
+  report.domain_points = static_cast<int>(domain_points.rows());
+  int inside = 0;
+  for (int i = 0; i < domain_points.rows(); ++i) {
+    const double* x = domain_points.row(i).data();
+    if (!(model.Value(x) <= report.level)) continue;
+    ++inside;
+    double vx[n], xdot[n];
+    policy.Gradient(x, vx);
+    policy.ClosedLoop(x, xdot);
+    double rate = 0, norm = 0;
+    for (int k = 0; k < n; ++k) {
+      rate += vx[k] * xdot[k];
+      norm += x[k] * x[k];
+    }
+    report.not_decreasing += norm > 0 && !(rate < 0);
+  }
+  if (report.domain_points > 0) {
+    report.domain_fraction = static_cast<double>(inside) / report.domain_points;
+  }
+  return report;
+}
+
 }  // namespace xtfc
 
 #endif  // XTFC_VALIDATION_H_

@@ -12,7 +12,10 @@
 //   solver.h       SolverOptions, SolverSummary, Solve() and its steps
 //   policy.h       the learned controller u(x)
 //   simulation.h   closed-loop simulation (Boost.Odeint) and Monte Carlo statistics
-//   validation.h   errors against exact solutions, HJB residual, stability at the origin
+//   training_region.h  where the HJB is enforced: the domain and its closed loops' tube
+//   trajectory_optimization.h  the optimal cost from one start, by multiple shooting
+//   verification.h the learned V and closed loop against trajectory optimisation
+//   validation.h   errors against exact solutions, HJB residual, stability, sublevel sets
 
 #ifndef XTFC_XTFC_H_
 #define XTFC_XTFC_H_
@@ -27,7 +30,10 @@
 #include "xtfc/sampling.h"
 #include "xtfc/simulation.h"
 #include "xtfc/solver.h"
+#include "xtfc/training_region.h"
+#include "xtfc/trajectory_optimization.h"
 #include "xtfc/validation.h"
+#include "xtfc/verification.h"
 #include "xtfc/value_model.h"
 #include "xtfc/whitening.h"
 
