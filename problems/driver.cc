@@ -323,8 +323,9 @@ Verdict Judge(const RunRecord& r) {
   return v;
 }
 
-nlohmann::json VerificationJson(const RunRecord& r) {
-  const VerificationSummary& f = r.verification.summary;
+nlohmann::json VerificationJson(const VerificationReport& report,
+                                const VerificationOptions& options) {
+  const VerificationSummary& f = report.summary;
   return {{"starts", f.starts},
           {"verified", f.verified},
           {"optimizer_failures", f.optimizer_failures},
@@ -338,7 +339,7 @@ nlohmann::json VerificationJson(const RunRecord& r) {
           {"learned_worse_than_lqr", f.learned_worse_than_lqr},
           {"learned_not_converged", f.learned_not_converged},
           {"max_j_opt_error", NumberOrNull(true, f.max_j_opt_error)},
-          {"tolerance", r.verify_options.optimizer.tolerance},
+          {"tolerance", options.optimizer.tolerance},
           {"seconds", f.seconds}};
 }
 
@@ -359,40 +360,6 @@ nlohmann::json RegionJson(const RunRecord& r) {
           {"note", s.region_note}};
 }
 
-std::string VerificationCsv(const RunRecord& r) {
-  std::ostringstream out;
-  out << std::setprecision(12) << "id";
-  for (int i = 0; i < r.num_states; ++i) out << ",x" << i + 1;
-  out << ",j_opt,j_opt_error,optimizer_converged,horizon,intervals,value,value_error,j_learned,"
-         "learned_gap,learned_converged,j_lqr,lqr_gap,lqr_converged,reoptimized,seconds\n";
-  auto number = [&](double value) {
-    if (std::isfinite(value)) out << value;
-    else if (std::isinf(value)) out << (value > 0 ? "inf" : "-inf");
-  };
-  for (size_t k = 0; k < r.verification.starts.size(); ++k) {
-    const StartVerification& v = r.verification.starts[k];
-    out << k;
-    for (int i = 0; i < r.num_states; ++i) out << "," << v.x0[i];
-    for (double value : {v.j_opt, v.j_opt_error}) {
-      out << ",";
-      number(value);
-    }
-    out << "," << v.optimizer_converged << ",";
-    number(v.horizon);
-    out << "," << v.intervals;
-    for (double value : {v.value, v.value_error, v.j_learned, v.learned_gap}) {
-      out << ",";
-      number(value);
-    }
-    out << "," << v.learned_converged;
-    for (double value : {v.j_lqr, v.lqr_gap}) {
-      out << ",";
-      number(value);
-    }
-    out << "," << v.lqr_converged << "," << v.reoptimized << "," << v.seconds << "\n";
-  }
-  return out.str();
-}
 
 std::string SummaryJson(const RunRecord& r) {
   const SolverSummary& s = r.summary;
@@ -458,7 +425,9 @@ std::string SummaryJson(const RunRecord& r) {
                        {"domain_points", r.sublevel.domain_points},
                        {"domain_fraction", r.sublevel.domain_fraction},
                        {"not_decreasing", r.sublevel.not_decreasing}};
-  if (r.verify_starts.rows() > 0) j["verification"] = VerificationJson(r);
+  if (r.verify_starts.rows() > 0) {
+    j["verification"] = VerificationJson(r.verification, r.verify_options);
+  }
   const Verdict verdict = Judge(r);
   j["verdict"] = {{"exit_code", verdict.code},
                   {"messages", verdict.messages},
@@ -516,7 +485,144 @@ std::string ValueGridCsv(const RunRecord& r) {
   return out.str();
 }
 
+std::vector<std::string> SplitCsv(const std::string& line) {
+  std::vector<std::string> fields;
+  std::stringstream in(line);
+  std::string field;
+  while (std::getline(in, field, ',')) {
+    const size_t a = field.find_first_not_of(" \t\r");
+    const size_t b = field.find_last_not_of(" \t\r");
+    fields.push_back(a == std::string::npos ? "" : field.substr(a, b - a + 1));
+  }
+  if (!line.empty() && line.back() == ',') fields.push_back("");
+  return fields;
+}
+
+bool ToNumber(const std::string& s, double* value) {
+  if (s.empty()) return false;
+  char* end = nullptr;
+  *value = std::strtod(s.c_str(), &end);
+  return *end == '\0' && std::isfinite(*value);
+}
+
 }  // namespace
+
+// Reads n-column states; names gets the header's names or x1..xn.
+bool ReadStates(const char* flag, const std::string& path, int n, PointMatrix* states,
+                std::vector<std::string>* names, std::string* error) {
+  const std::string prefix = std::string("--") + flag + ": ";
+  std::ifstream in(path);
+  if (!in) {
+    *error = prefix + "cannot open " + path;
+    return false;
+  }
+  std::vector<double> values;
+  names->clear();
+  std::string line;
+  int line_number = 0;
+  int rows = 0;
+  while (std::getline(in, line)) {
+    ++line_number;
+    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+    const std::vector<std::string> fields = SplitCsv(line);
+    if (static_cast<int>(fields.size()) != n) {
+      *error = prefix + "line " + std::to_string(line_number) + " has " +
+               std::to_string(fields.size()) + " columns, the model has " + std::to_string(n) +
+               " states";
+      return false;
+    }
+    std::vector<double> row(n);
+    bool numeric = true;
+    for (int i = 0; i < n; ++i) numeric = numeric && ToNumber(fields[i], &row[i]);
+    if (!numeric) {
+      if (rows == 0 && names->empty()) {
+        *names = fields;  // the header
+        continue;
+      }
+      *error = prefix + "line " + std::to_string(line_number) + " is not " + std::to_string(n) +
+               " finite numbers";
+      return false;
+    }
+    values.insert(values.end(), row.begin(), row.end());
+    ++rows;
+  }
+  if (rows == 0) {
+    *error = prefix + path + " holds no states";
+    return false;
+  }
+  if (names->empty()) {
+    for (int i = 0; i < n; ++i) names->push_back("x" + std::to_string(i + 1));
+  }
+  *states = Eigen::Map<PointMatrix>(values.data(), rows, n);
+  return true;
+}
+
+
+std::string VerificationCsv(const VerificationReport& report, int num_states) {
+  std::ostringstream out;
+  out << std::setprecision(12) << "id";
+  for (int i = 0; i < num_states; ++i) out << ",x" << i + 1;
+  out << ",j_opt,j_opt_error,optimizer_converged,horizon,intervals,value,value_error,j_learned,"
+         "learned_gap,learned_converged,j_lqr,lqr_gap,lqr_converged,reoptimized,seconds\n";
+  auto number = [&](double value) {
+    if (std::isfinite(value)) out << value;
+    else if (std::isinf(value)) out << (value > 0 ? "inf" : "-inf");
+  };
+  for (size_t k = 0; k < report.starts.size(); ++k) {
+    const StartVerification& v = report.starts[k];
+    out << k;
+    for (int i = 0; i < num_states; ++i) out << "," << v.x0[i];
+    for (double value : {v.j_opt, v.j_opt_error}) {
+      out << ",";
+      number(value);
+    }
+    out << "," << v.optimizer_converged << ",";
+    number(v.horizon);
+    out << "," << v.intervals;
+    for (double value : {v.value, v.value_error, v.j_learned, v.learned_gap}) {
+      out << ",";
+      number(value);
+    }
+    out << "," << v.learned_converged;
+    for (double value : {v.j_lqr, v.lqr_gap}) {
+      out << ",";
+      number(value);
+    }
+    out << "," << v.lqr_converged << "," << v.reoptimized << "," << v.seconds << "\n";
+  }
+  return out.str();
+}
+
+std::string VerificationSummaryJson(const VerificationReport& report,
+                                    const VerificationOptions& options) {
+  return VerificationJson(report, options).dump(2) + "\n";
+}
+
+bool RestoreProblemFlags(const SavedModel& saved, std::string* error) {
+  // The problem is rebuilt through the drivers' own flags, as it was built for training.
+  for (const auto& [name, value] : saved.problem_parameters) {
+    if (gflags::SetCommandLineOption(name.c_str(), value.c_str()).empty()) {
+      *error = "--model: unknown or invalid problem parameter " + name + "=" + value;
+      return false;
+    }
+  }
+  return true;
+}
+
+int WarnOutsideTrainingBox(const SavedModel& saved, const PointMatrix& states) {
+  int outside = 0;
+  for (int r = 0; r < states.rows(); ++r) {
+    const Eigen::VectorXd x = states.row(r).transpose();
+    outside += ((x - saved.training_lower).array() < 0).any() ||
+               ((x - saved.training_upper).array() > 0).any();
+  }
+  if (outside > 0) {
+    std::cerr << "warning: " << outside << " of " << states.rows()
+              << " states lie outside the model's training box, where the HJB was not "
+                 "enforced: V and u there are extrapolated\n";
+  }
+  return outside;
+}
 
 void Init(const char* usage, int* argc, char*** argv) {
   gflags::SetUsageMessage(usage);
@@ -527,6 +633,11 @@ void Init(const char* usage, int* argc, char*** argv) {
 
 bool WriteFileAtomically(const std::string& path, const std::string& text, std::string* error) {
   return WriteAll({{path, text}}, error);
+}
+
+bool WriteFilesAtomically(const std::vector<std::pair<std::string, std::string>>& files,
+                          std::string* error) {
+  return WriteAll(files, error);
 }
 
 int Fail(const std::string& message) {
@@ -988,7 +1099,7 @@ int Report(const RunRecord& r) {
       files.push_back({dir + "trajectories.csv", TrajectoriesCsv(r)});
     }
     if (r.verify_starts.rows() > 0) {
-      files.push_back({dir + "verification.csv", VerificationCsv(r)});
+      files.push_back({dir + "verification.csv", VerificationCsv(r.verification, r.num_states)});
     }
     if (!WriteAll(files, &error)) return Fail("--output_dir: " + error);
     std::cout << "wrote " << files.size() << " files to " << dir << "\n";

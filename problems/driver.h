@@ -45,6 +45,9 @@ int Fail(const std::string& message);
 
 // Writes text to path through a temporary file renamed into place: a failure leaves no file.
 bool WriteFileAtomically(const std::string& path, const std::string& text, std::string* error);
+// The same for several (path, text) files: every temporary first, then the renames.
+bool WriteFilesAtomically(const std::vector<std::pair<std::string, std::string>>& files,
+                          std::string* error);
 
 // Comma-separated doubles; false with a reason on malformed input.
 bool ParseList(const std::string& text, std::vector<double>* values, std::string* error);
@@ -53,6 +56,23 @@ bool ParseList(const std::string& text, std::vector<double>* values, std::string
 // false with "--flag: reason".
 bool ParseVectorFlag(const char* flag, const std::string& text, int size, bool broadcast,
                      Eigen::VectorXd* values, std::string* error);
+
+// Reads states (one per row, n comma-separated columns, an optional header) from path; names gets
+// the header's names or x1..xn. Errors name --flag.
+bool ReadStates(const char* flag, const std::string& path, int n, PointMatrix* states,
+                std::vector<std::string>* names, std::string* error);
+
+// Sets the problem's flags to the values saved with a model, so that BuildProblem rebuilds the
+// problem it was trained on.
+bool RestoreProblemFlags(const SavedModel& saved, std::string* error);
+
+// Per start (verification.csv) and summarised (JSON) outcomes of a verification.
+std::string VerificationCsv(const VerificationReport& report, int num_states);
+std::string VerificationSummaryJson(const VerificationReport& report,
+                                    const VerificationOptions& options);
+
+// Warns on stderr how many states lie outside the model's training box; returns that count.
+int WarnOutsideTrainingBox(const SavedModel& saved, const PointMatrix& states);
 
 // Lower-cased copy, for Ceres' upper-case enum names.
 std::string Lower(std::string s);

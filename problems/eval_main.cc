@@ -16,6 +16,7 @@
 #include "gflags/gflags.h"
 #include "problems/driver.h"
 #include "problems/problem_flags.h"
+#include "problems/registry.h"
 
 DEFINE_string(model, "", "A model saved by a driver's --save_model.");
 DEFINE_string(points, "", "CSV file of states, one per row (header optional).");
@@ -23,75 +24,6 @@ DEFINE_string(out, "", "Output CSV (default: standard output).");
 
 namespace xtfc::driver {
 namespace {
-
-std::vector<std::string> SplitCsv(const std::string& line) {
-  std::vector<std::string> fields;
-  std::stringstream in(line);
-  std::string field;
-  while (std::getline(in, field, ',')) {
-    const size_t a = field.find_first_not_of(" \t\r");
-    const size_t b = field.find_last_not_of(" \t\r");
-    fields.push_back(a == std::string::npos ? "" : field.substr(a, b - a + 1));
-  }
-  if (!line.empty() && line.back() == ',') fields.push_back("");
-  return fields;
-}
-
-bool ToNumber(const std::string& s, double* value) {
-  if (s.empty()) return false;
-  char* end = nullptr;
-  *value = std::strtod(s.c_str(), &end);
-  return *end == '\0' && std::isfinite(*value);
-}
-
-// Reads n-column states; names gets the header's names or x1..xn.
-bool ReadStates(const std::string& path, int n, PointMatrix* states,
-                std::vector<std::string>* names, std::string* error) {
-  std::ifstream in(path);
-  if (!in) {
-    *error = "--points: cannot open " + path;
-    return false;
-  }
-  std::vector<double> values;
-  names->clear();
-  std::string line;
-  int line_number = 0;
-  int rows = 0;
-  while (std::getline(in, line)) {
-    ++line_number;
-    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
-    const std::vector<std::string> fields = SplitCsv(line);
-    if (static_cast<int>(fields.size()) != n) {
-      *error = "--points: line " + std::to_string(line_number) + " has " +
-               std::to_string(fields.size()) + " columns, the model has " + std::to_string(n) +
-               " states";
-      return false;
-    }
-    std::vector<double> row(n);
-    bool numeric = true;
-    for (int i = 0; i < n; ++i) numeric = numeric && ToNumber(fields[i], &row[i]);
-    if (!numeric) {
-      if (rows == 0 && names->empty()) {
-        *names = fields;  // the header
-        continue;
-      }
-      *error = "--points: line " + std::to_string(line_number) + " is not " + std::to_string(n) +
-               " finite numbers";
-      return false;
-    }
-    values.insert(values.end(), row.begin(), row.end());
-    ++rows;
-  }
-  if (rows == 0) {
-    *error = "--points: " + path + " holds no states";
-    return false;
-  }
-  if (names->empty()) {
-    for (int i = 0; i < n; ++i) names->push_back("x" + std::to_string(i + 1));
-  }
-  *states = Eigen::Map<PointMatrix>(values.data(), rows, n);
-  return true;
-}
 
 template <typename Problem>
 int Evaluate(const SavedModel& saved) {
@@ -108,7 +40,8 @@ int Evaluate(const SavedModel& saved) {
   }
   PointMatrix states;
   std::vector<std::string> names;
-  if (!ReadStates(FLAGS_points, n, &states, &names, &error)) return Fail(error);
+  if (!ReadStates("points", FLAGS_points, n, &states, &names, &error)) return Fail(error);
+  WarnOutsideTrainingBox(saved, states);
 
   const Policy<Problem> policy(problem, saved.model);
   std::ostringstream out;
@@ -143,17 +76,14 @@ int Main() {
   SavedModel saved;
   std::string error;
   if (!LoadModel(FLAGS_model, &saved, &error)) return Fail("--model: " + error);
-  // Rebuild the problem through the drivers' own flags, as it was built for training.
-  for (const auto& [name, value] : saved.problem_parameters) {
-    if (gflags::SetCommandLineOption(name.c_str(), value.c_str()).empty()) {
-      return Fail("--model: unknown or invalid problem parameter " + name + "=" + value);
-    }
+  if (!RestoreProblemFlags(saved, &error)) return Fail(error);
+  int code = kBadInput;
+  if (!VisitProblem(saved.problem, [&](auto problem) {
+        code = Evaluate<decltype(problem)>(saved);
+      })) {
+    return Fail("--model: unknown problem '" + saved.problem + "'");
   }
-  if (saved.problem == "double_integrator") return Evaluate<DoubleIntegrator>(saved);
-  if (saved.problem == "nonlinear") return Evaluate<Nonlinear>(saved);
-  if (saved.problem == "pendulum") return Evaluate<Pendulum>(saved);
-  if (saved.problem == "detumbling") return Evaluate<Detumbling>(saved);
-  return Fail("--model: unknown problem '" + saved.problem + "'");
+  return code;
 }
 
 }  // namespace

@@ -1,0 +1,55 @@
+// The paper's problems by name: the one name -> type map, for the tools that meet a problem only
+// as a name (a saved model's, a flag's).
+//
+//   VisitProblem(name, [&](auto problem) { using Problem = decltype(problem); ... });
+//
+// Adding a problem: its header, a ProblemName specialisation and a word in PaperProblems.
+
+#ifndef XTFC_PROBLEMS_REGISTRY_H_
+#define XTFC_PROBLEMS_REGISTRY_H_
+
+#include <string>
+#include <vector>
+
+#include "problems/detumbling.h"
+#include "problems/double_integrator.h"
+#include "problems/nonlinear.h"
+#include "problems/pendulum.h"
+
+namespace xtfc::driver {
+
+template <typename... Problems>
+struct ProblemList {};
+
+using PaperProblems = ProblemList<DoubleIntegrator, Nonlinear, Pendulum, Detumbling>;
+
+template <typename Problem>
+const char* ProblemName();
+template <>
+inline const char* ProblemName<DoubleIntegrator>() { return "double_integrator"; }
+template <>
+inline const char* ProblemName<Nonlinear>() { return "nonlinear"; }
+template <>
+inline const char* ProblemName<Pendulum>() { return "pendulum"; }
+template <>
+inline const char* ProblemName<Detumbling>() { return "detumbling"; }
+
+// Calls visit(Problem()) for the problem called name; false if there is none.
+template <typename Visitor, typename... Problems>
+bool VisitProblem(ProblemList<Problems...>, const std::string& name, Visitor&& visit) {
+  return ((name == ProblemName<Problems>() ? (visit(Problems()), true) : false) || ...);
+}
+template <typename Visitor>
+bool VisitProblem(const std::string& name, Visitor&& visit) {
+  return VisitProblem(PaperProblems(), name, std::forward<Visitor>(visit));
+}
+
+template <typename... Problems>
+std::vector<std::string> ProblemNames(ProblemList<Problems...>) {
+  return {ProblemName<Problems>()...};
+}
+inline std::vector<std::string> ProblemNames() { return ProblemNames(PaperProblems()); }
+
+}  // namespace xtfc::driver
+
+#endif  // XTFC_PROBLEMS_REGISTRY_H_

@@ -1,0 +1,145 @@
+// xtfc_verify: checks a saved model against trajectory optimisation, where no closed form can.
+//
+//   xtfc_verify --model=model.json [--num_starts=44 | --starts=states.csv] [--output_dir=DIR]
+//
+// For each start: J_opt by direct multiple shooting (trajectory_optimization.h, with its own
+// error estimate), V(x0), and the realised costs of the learned and the limited LQR closed
+// loops (verification.h). Prints the statistics; --output_dir gets verification.csv (per start)
+// and verification.json (the statistics). Exit codes: 0 verified and consistent; 1 bad input;
+// 2 the optimiser failed at some start; 5 V is off the optimum (median |V - J_opt| / J_opt above
+// --cost_gap_tolerance) or the learned closed loop does worse than the limited LQR somewhere.
+
+#include <filesystem>
+#include <iomanip>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "gflags/gflags.h"
+#include "problems/driver.h"
+#include "problems/problem_flags.h"
+#include "problems/registry.h"
+
+DEFINE_string(model, "", "A model saved by a driver's --save_model.");
+DEFINE_string(starts, "", "CSV file of starts, one per row (header optional); default: "
+                          "--num_starts points spread over the model's domain, corners first.");
+DEFINE_int32(num_starts, 44, "Starts spread over the domain when --starts is not given.");
+DEFINE_int32(threads, 2, "Starts verified at once (results do not depend on it).");
+DEFINE_double(tolerance, xtfc::TrajectoryOptimizerOptions().tolerance,
+              "Relative change of J_opt at which mesh refinement and horizon doubling stop.");
+DECLARE_string(output_dir);
+DECLARE_uint64(seed);
+DECLARE_double(cost_gap_tolerance);
+
+namespace xtfc::driver {
+namespace {
+
+template <typename Problem>
+int VerifyModel(const SavedModel& saved) {
+  constexpr int n = Problem::kNumStates;
+  constexpr int m = Problem::kNumControls;
+  Problem problem;
+  std::string error;
+  if (!BuildProblem(&problem, &error)) return Fail("--model: its problem parameters: " + error);
+  if (saved.model.num_states() != n || saved.num_controls != m) {
+    return Fail("--model: " + saved.problem + " has " + std::to_string(n) + " states and " +
+                std::to_string(m) + " controls, the file " +
+                std::to_string(saved.model.num_states()) + " and " +
+                std::to_string(saved.num_controls));
+  }
+  PointMatrix starts;
+  if (!FLAGS_starts.empty()) {
+    std::vector<std::string> names;
+    if (!ReadStates("starts", FLAGS_starts, n, &starts, &names, &error)) return Fail(error);
+  } else {
+    if (FLAGS_num_starts < 1 || FLAGS_num_starts > 100000) {
+      return Fail("--num_starts: must be in [1, 100000], got " +
+                  std::to_string(FLAGS_num_starts));
+    }
+    starts = SpreadPoints(saved.domain_lower, saved.domain_upper, FLAGS_num_starts,
+                          DeriveSeed(FLAGS_seed, 8));
+  }
+  WarnOutsideTrainingBox(saved, starts);
+  VerificationOptions options;
+  options.num_threads = FLAGS_threads;
+  options.optimizer.tolerance = FLAGS_tolerance;
+  if (!options.IsValid(&error)) {
+    return Fail((error.rfind("num_threads", 0) == 0 ? "--threads: " : "--tolerance: ") + error);
+  }
+  if (!(std::isfinite(FLAGS_cost_gap_tolerance) && FLAGS_cost_gap_tolerance > 0)) {
+    return Fail("--cost_gap_tolerance: must be positive and finite");
+  }
+  if (!PrepareOutputs(&error)) return Fail(error);
+
+  const VerificationReport report = Verify(problem, saved.model, starts, options);
+  const VerificationSummary& f = report.summary;
+  std::cout << std::setprecision(3) << "xtfc_verify " << saved.problem << ": " << f.starts
+            << " starts, " << f.seconds << " s\n"
+            << "  verified           " << f.verified << " (optimiser error <= "
+            << f.max_j_opt_error << " of J_opt; " << f.optimizer_failures << " failed)\n"
+            << "  |V - J_opt|/J_opt  median " << f.median_value_error << ", max "
+            << f.max_value_error << "\n"
+            << "  (J - J_opt)/J_opt  median " << f.median_learned_gap << ", max "
+            << f.max_learned_gap << " (limited LQR: median " << f.median_lqr_gap << ", max "
+            << f.max_lqr_gap << ")\n"
+            << "  worse than LQR     " << f.learned_worse_than_lqr << " starts\n";
+  if (!FLAGS_output_dir.empty()) {
+    const std::string dir = FLAGS_output_dir + "/";
+    if (!WriteFilesAtomically(
+            {{dir + "verification.csv", VerificationCsv(report, n)},
+             {dir + "verification.json", VerificationSummaryJson(report, options)}},
+            &error)) {
+      return Fail("--output_dir: " + error);
+    }
+  }
+  int code = kSuccess;
+  if (f.optimizer_failures > 0) {
+    for (const StartVerification& v : report.starts) {
+      if (!v.optimizer_success || !v.optimizer_converged) {
+        std::cerr << "verdict: the trajectory optimiser did not converge from x0 = ["
+                  << v.x0.transpose() << "]: " << v.optimizer_message << "\n";
+      }
+    }
+    code = kSolveFailed;
+  }
+  if (f.verified > 0 && !(f.median_value_error <= FLAGS_cost_gap_tolerance)) {
+    std::cerr << "verdict: V is off the trajectory optimum: median |V - J_opt| / J_opt = "
+              << f.median_value_error << " (--cost_gap_tolerance=" << FLAGS_cost_gap_tolerance
+              << ")\n";
+    code = kClosedLoopContradicts;
+  }
+  if (f.learned_worse_than_lqr > 0) {
+    std::cerr << "verdict: the learned closed loop does worse than the limited LQR controller "
+                 "from "
+              << f.learned_worse_than_lqr << " of " << f.verified << " starts\n";
+    code = kClosedLoopContradicts;
+  }
+  return code;
+}
+
+int Main() {
+  if (FLAGS_model.empty()) return Fail("--model: required");
+  SavedModel saved;
+  std::string error;
+  if (!LoadModel(FLAGS_model, &saved, &error)) return Fail("--model: " + error);
+  if (!RestoreProblemFlags(saved, &error)) return Fail(error);
+  int code = kBadInput;
+  if (!VisitProblem(saved.problem, [&](auto problem) {
+        code = VerifyModel<decltype(problem)>(saved);
+      })) {
+    return Fail("--model: unknown problem '" + saved.problem + "'");
+  }
+  return code;
+}
+
+}  // namespace
+}  // namespace xtfc::driver
+
+int main(int argc, char** argv) {
+  xtfc::driver::Init(
+      "Checks a saved xtfc model against trajectory optimisation: J_opt, V, and the learned and "
+      "LQR closed loops' costs at each start.\nUsage: xtfc_verify --model=model.json "
+      "[--num_starts=44 | --starts=states.csv] [--output_dir=DIR]",
+      &argc, &argv);
+  return xtfc::driver::Main();
+}
