@@ -21,6 +21,9 @@ xtfc_test(solver_test)
 xtfc_test(whitening_test)
 xtfc_test(simulation_test)
 xtfc_test(model_io_test)
+xtfc_test(trajectory_optimization_test)
+xtfc_test(verification_test)
+xtfc_test(training_region_test)
 
 if(XTFC_BUILD_DRIVERS)
   add_executable(driver_test driver_test.cc)
@@ -31,9 +34,10 @@ if(XTFC_BUILD_DRIVERS)
     XTFC_NONLINEAR="$<TARGET_FILE:xtfc_nonlinear>"
     XTFC_PENDULUM="$<TARGET_FILE:xtfc_pendulum>"
     XTFC_DETUMBLING="$<TARGET_FILE:xtfc_detumbling>"
-    XTFC_EVAL="$<TARGET_FILE:xtfc_eval>")
+    XTFC_EVAL="$<TARGET_FILE:xtfc_eval>"
+    XTFC_VERIFY="$<TARGET_FILE:xtfc_verify>")
   add_dependencies(driver_test xtfc_double_integrator xtfc_nonlinear xtfc_pendulum
-    xtfc_detumbling xtfc_eval)
+    xtfc_detumbling xtfc_eval xtfc_verify)
   gtest_discover_tests(driver_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endif()
 

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <limits>
 
+#include "ceres/jet.h"
 #include "gtest/gtest.h"
 
 namespace xtfc {
@@ -103,5 +104,24 @@ TEST(ControlLaw, Strings) {
   EXPECT_FALSE(StringToControlLimitType("box", &t));
 }
 
+// Saturated in floating point (tanh(p) == 1), the tanh limit's cost is its finite limit
+// R ubar^2 2 log 2, not inf - inf; and it is continuous across its series branch at 1e-2.
+TEST(ControlLaw, TanhCostIsFiniteOnTheBound) {
+  ControlLimits<1> limits;
+  limits.type = ControlLimitType::kTanh;
+  limits.lower[0] = -1;
+  limits.upper[0] = 1;
+  const ControlLaw<1> law(Eigen::Matrix<double, 1, 1>::Identity(), limits);
+  double u = 0;
+  const double p = 80;  // u* = -tanh(40), which is -1 in double precision
+  law.Minimize(&p, &u);
+  ASSERT_EQ(u, -1.0);
+  EXPECT_NEAR(law.Cost(&u), 2 * std::log(2.0), 1e-15);
+  const double below = 1e-2 - 1e-13, above = 1e-2 + 1e-13;
+  EXPECT_NEAR(law.Cost(&below), law.Cost(&above), 1e-14);
+  using Jet = ceres::Jet<double, 1>;
+  const Jet saturated(1.0, 0);
+  EXPECT_TRUE(ceres::isfinite(law.Cost(&saturated)));
+}
 }  // namespace
 }  // namespace xtfc

@@ -246,6 +246,15 @@ TEST_F(DriverTest, BadInputFailsCleanly) {
       {"--horizon=0", "--horizon"},
       {"--ode_abs_tolerance=-1", "--ode_abs_tolerance"},
       {"--save_model=/no/such/dir/m.json", "--save_model"},
+      {"--training_region=box", "--training_region"},
+      {"--region_rounds=0", "--region_rounds"},
+      {"--region_point_share=0", "--region_point_share"},
+      {"--verify_starts=-1", "--verify_starts"},
+      {"--verify_threads=0", "--verify_threads"},
+      {"--verify_tolerance=0", "--verify_tolerance"},
+      {"--fit_tolerance=0", "--fit_tolerance"},
+      {"--cost_gap_tolerance=nan", "--cost_gap_tolerance"},
+      {"--stall_tolerance=-1", "--stall_tolerance"},
   };
   const fs::path out = dir_ / "never";
   for (const auto& c : cases) {
@@ -415,4 +424,96 @@ TEST_F(DriverTest, UnknownFlagIsAnError) {
   EXPECT_NE(r.err.find("no_such_flag"), std::string::npos);
 }
 
+// --verify_starts: V and the closed loop against trajectory optimisation, in summary.json and
+// verification.csv. Problem 2's V* is exact here (the LQR value), so both agree to the
+// optimiser's accuracy (1e-6, the bound for closed forms).
+TEST_F(DriverTest, VerifyStartsReport) {
+  const fs::path out = dir_ / "run";
+  const Result r = Run(XTFC_NONLINEAR, "--verify_starts=6 --output_dir=" + out.string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("verification against trajectory optimisation, 6 starts"),
+            std::string::npos) << r.out;
+  const nlohmann::json j = nlohmann::json::parse(Slurp(out / "summary.json"));
+  const auto& v = j["verification"];
+  EXPECT_EQ(v["starts"], 6);
+  EXPECT_EQ(v["verified"], 6);
+  EXPECT_LE(v["max_value_error"].get<double>(), 1e-6);
+  EXPECT_LE(v["max_learned_gap"].get<double>(), 1e-6);
+  EXPECT_EQ(v["learned_worse_than_lqr"], 0);
+  for (const char* key : {"type", "lower", "upper", "rounds", "closed_loop_states_outside"}) {
+    EXPECT_TRUE(j["training_region"].contains(key)) << key;
+  }
+  EXPECT_GT(j["sublevel_set"]["domain_fraction"].get<double>(), 0.0);
+  EXPECT_EQ(j["verdict"]["exit_code"], 0);
+  EXPECT_TRUE(j["verdict"]["messages"].empty());
+  const std::string csv = Slurp(out / "verification.csv");
+  EXPECT_EQ(csv.rfind("id,x1,x2,j_opt,j_opt_error,optimizer_converged,", 0), 0u);
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 7);
+  // The first starts are the domain's corners.
+  EXPECT_NE(csv.find("\n0,-1,-1,"), std::string::npos) << csv;
+}
+
+// Verdicts: a loose fit or an unconverged refinement exits 4, a closed loop that contradicts V
+// exits 5; each says why on stderr and the outputs are still written.
+TEST_F(DriverTest, HonestVerdicts) {
+  Result r = Run(XTFC_NONLINEAR, "--u_max=0.5 --fit_tolerance=1e-9 --output_dir=" +
+                                     (dir_ / "loose").string());
+  EXPECT_EQ(r.code, 4) << r.err;
+  EXPECT_NE(r.err.find("verdict: loose fit: the rms HJB residual is"), std::string::npos) << r.err;
+  EXPECT_EQ(Summary(dir_ / "loose")["verdict"]["exit_code"], 4);
+
+  r = Run(XTFC_NONLINEAR, "--u_max=0.5 --policy_iterations=0 --max_num_iterations=2 "
+                          "--stall_tolerance=0 --residual_tolerance=0");
+  EXPECT_EQ(r.code, 4) << r.err;
+  EXPECT_NE(r.err.find("verdict: the refinement did not converge in 2 iterations"),
+            std::string::npos) << r.err;
+
+  r = Run(XTFC_NONLINEAR, "--u_max=0.5 --cost_gap_tolerance=1e-9 --mc_trajectories=5");
+  EXPECT_EQ(r.code, 5) << r.err;
+  EXPECT_NE(r.err.find("verdict: the closed loop contradicts V: median |J - V| / V ="),
+            std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("error:"), std::string::npos) << r.err;
+}
+
+// xtfc_verify checks a saved model; xtfc_eval warns about states outside its training box.
+TEST_F(DriverTest, VerifyAndEvalSavedModel) {
+  const std::string model = (dir_ / "m.json").string();
+  Result r = Run(XTFC_NONLINEAR, "--mc_trajectories=0 --save_model=" + model);
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json saved = nlohmann::json::parse(Slurp(model));
+  EXPECT_EQ(saved["training_box"]["lower"][0], -1.0);
+
+  const fs::path out = dir_ / "verified";
+  r = Run(XTFC_VERIFY, "--model=" + model + " --num_starts=5 --output_dir=" + out.string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("verified           5"), std::string::npos) << r.out;
+  const nlohmann::json j = nlohmann::json::parse(Slurp(out / "verification.json"));
+  EXPECT_EQ(j["verified"], 5);
+  EXPECT_LE(j["max_value_error"].get<double>(), 1e-6);
+  EXPECT_EQ(std::count(std::istreambuf_iterator<char>(std::ifstream(out / "verification.csv").rdbuf()),
+                       std::istreambuf_iterator<char>(), '\n'),
+            6);
+
+  std::ofstream(dir_ / "starts.csv") << "x1,x2\n0.5,0.5\n2,0\n";
+  r = Run(XTFC_VERIFY, "--model=" + model + " --starts=" + (dir_ / "starts.csv").string());
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.err.find("warning: 1 of 2 states lie outside the model's training box"),
+            std::string::npos) << r.err;
+  r = Run(XTFC_EVAL, "--model=" + model + " --points=" + (dir_ / "starts.csv").string());
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.err.find("warning: 1 of 2 states lie outside the model's training box"),
+            std::string::npos) << r.err;
+
+  for (const std::string& args : {std::string("--num_starts=5"),
+                                  "--model=" + model + " --num_starts=0",
+                                  "--model=" + model + " --threads=0",
+                                  "--model=" + model + " --tolerance=2",
+                                  "--model=" + model + " --starts=/no/such.csv"}) {
+    r = Run(XTFC_VERIFY, args);
+    EXPECT_EQ(r.code, 1) << args << ": " << r.err;
+    EXPECT_EQ(r.err.rfind("error: --", 0), 0u) << args << ": " << r.err;
+  }
+}
+
 }  // namespace
+

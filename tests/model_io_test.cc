@@ -92,5 +92,46 @@ TEST_F(ModelIoTest, UnwritablePathFailsCleanly) {
   EXPECT_NE(error.find("cannot write"), std::string::npos) << error;
 }
 
+// The Hessian constraint's quadratic part and the training box survive the round trip; a
+// Hessian-constrained file without its quadratic part is refused, and one without a training box
+// (written before it existed) loads it as the domain.
+TEST_F(ModelIoTest, QuadraticAndTrainingBox) {
+  ValueModelOptions options;  // the default Hessian constraint
+  options.num_hidden = 10;
+  saved_.model = ValueModel(options, Eigen::Vector2d(1, 1));
+  Eigen::Matrix2d p;
+  p << 1.5, 0.25, 0.25, 0.75;
+  saved_.model.set_quadratic(p);
+  saved_.training_lower = Eigen::Vector2d(-1.5, -2);
+  saved_.training_upper = Eigen::Vector2d(1.25, 2);
+  std::string error;
+  ASSERT_TRUE(SaveModel(Path("q.json"), saved_, &error)) << error;
+  SavedModel loaded;
+  ASSERT_TRUE(LoadModel(Path("q.json"), &loaded, &error)) << error;
+  EXPECT_EQ(loaded.model.quadratic(), saved_.model.quadratic());
+  EXPECT_EQ(loaded.training_lower, saved_.training_lower);
+  EXPECT_EQ(loaded.training_upper, saved_.training_upper);
+  const double x[2] = {0.3, -0.8};
+  EXPECT_EQ(loaded.model.Value(x), saved_.model.Value(x));
+
+  std::string text = Read("q.json");
+  const size_t at = text.find("\"quadratic\"");
+  ASSERT_NE(at, std::string::npos);
+  Write("no_quadratic.json", text.substr(0, at) + "\"quadratic_was_here\"" +
+                                 text.substr(at + std::string("\"quadratic\"").size()));
+  EXPECT_FALSE(LoadModel(Path("no_quadratic.json"), &loaded, &error));
+  EXPECT_NE(error.find("quadratic"), std::string::npos) << error;
+
+  saved_.model = testing::RandomModel(DoubleIntegrator(), 5, 1);
+  saved_.training_lower = saved_.training_upper = Eigen::VectorXd();
+  ASSERT_TRUE(SaveModel(Path("old.json"), saved_, &error)) << error;
+  text = Read("old.json");
+  const size_t box = text.find("\"training_box\"");
+  ASSERT_NE(box, std::string::npos);
+  Write("old2.json", text.substr(0, box) + "\"training_box_gone\"" +
+                         text.substr(box + std::string("\"training_box\"").size()));
+  ASSERT_TRUE(LoadModel(Path("old2.json"), &loaded, &error)) << error;
+  EXPECT_EQ(loaded.training_lower, saved_.domain_lower);
+}
 }  // namespace
 }  // namespace xtfc

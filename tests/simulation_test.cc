@@ -94,5 +94,44 @@ TEST(SimulationOptions, Validation) {
   EXPECT_FALSE(options.IsValid(&error));
 }
 
+// The fixed-step integrator agrees with the adaptive one on a smooth closed loop, and stops (not
+// completed) when the state leaves its bound.
+TEST(SimulateOnMesh, AgreesWithTheAdaptiveIntegrator) {
+  const Nonlinear problem;
+  const Controller exact = ExactController(problem);
+  SimulationOptions options;
+  options.horizon = 8;
+  options.output_step = 0.02;
+  options.abs_tolerance = options.rel_tolerance = 1e-10;
+  const double x0[2] = {0.9, -0.6};
+  const Trajectory adaptive = Simulate(problem, exact, x0, options);
+  std::vector<double> mesh;
+  for (int k = 0; k <= 400; ++k) mesh.push_back(0.02 * k);
+  const Trajectory fixed = SimulateOnMesh(problem, exact, x0, mesh, 4);
+  ASSERT_TRUE(fixed.completed);
+  ASSERT_EQ(fixed.t.size(), adaptive.t.size());
+  // RK4 at h = 0.005 on rates ~1: ~1e-10.
+  EXPECT_NEAR(fixed.cost.back(), adaptive.cost.back(), 1e-8);
+  EXPECT_NEAR(fixed.x[fixed.x.size() - 1], adaptive.x[adaptive.x.size() - 1], 1e-8);
+  const Trajectory bounded = SimulateOnMesh(problem, exact, x0, mesh, 4, 0.5);
+  EXPECT_FALSE(bounded.completed);
+  EXPECT_TRUE(bounded.finite);
+  EXPECT_EQ(bounded.t.size(), 1u);  // it leaves |x| <= 0.5 in the first step
+}
+
+// A policy that flips sign across x2 = 0 makes the adaptive step size collapse; the step cap
+// ends the run, which reports it did not complete, instead of running for ever.
+TEST(Simulate, StepCapEndsAChatteringRun) {
+  const DoubleIntegrator problem;
+  SimulationOptions options;
+  options.horizon = 5;
+  options.output_step = 0.5;
+  options.max_steps = 2000;
+  const Controller bang = [](const double* x, double* u) { u[0] = x[1] > 0 ? -1.0 : 1.0; };
+  const double x0[2] = {0.0, 0.3};
+  const Trajectory run = Simulate(problem, bang, x0, options);
+  EXPECT_FALSE(run.completed);
+  EXPECT_LT(run.t.back(), options.horizon);
+}
 }  // namespace
 }  // namespace xtfc

@@ -300,5 +300,28 @@ TEST(Solve, RejectsBadOptionsAndProblems) {
   EXPECT_NE(summary.message.find("domain"), std::string::npos);
 }
 
+// The defaults (Hessian constraint, trajectory region) on the closed forms: a quadratic V* is
+// the LQR value, which the constraint holds exactly with beta = 0; a non-quadratic one
+// (QuarticValue) still needs the features, and reaches it.
+TEST(Solve, DefaultsOnQuadraticClosedFormsAreExact) {
+  for (const Outcome& out : {SolveAndValidate(DoubleIntegrator(), SolverOptions()),
+                             SolveAndValidate(Nonlinear(), SolverOptions())}) {
+    EXPECT_LE(out.validation.max_abs_value_error, 1e-12);
+    EXPECT_TRUE(out.stability.stabilising);
+    EXPECT_LT(out.stability.hessian_mismatch, 1e-12);
+  }
+}
+
+TEST(Solve, DefaultsReachANonQuadraticClosedForm) {
+  const testing::QuarticValue problem;
+  SolverOptions options;
+  options.model.num_hidden = 200;
+  options.num_points = 2000;
+  const Outcome out = SolveAndValidate(problem, options);
+  // Measured 1e-9 relative (and 3e-10 with 600 neurons); the bound leaves 100x.
+  EXPECT_LE(out.validation.max_abs_value_error, 1e-7 * out.validation.max_abs_exact_value);
+  EXPECT_TRUE(out.stability.stabilising);
+}
+
 }  // namespace
 }  // namespace xtfc

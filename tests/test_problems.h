@@ -15,6 +15,56 @@ namespace xtfc::testing {
 
 using AllProblems = ::testing::Types<DoubleIntegrator, Nonlinear, Pendulum, Detumbling>;
 
+// A problem with a non-quadratic exact value, built backwards: choose V*(x) = y + y^2 / 4 with
+// y = x^T S x, B and R = 1; the drift A(x) = (K - c I) grad V* (K skew, so grad V* . K grad V*
+// = 0) and r(x) = c |grad V*|^2 + (B^T grad V*)^2 / 4 >= 0 then make the HJB hold exactly:
+// grad V* . A + r - (B^T grad V*)^2 / 4 = -c |grad V*|^2 + r - (B^T grad V*)^2 / 4 = 0. The
+// closed loop is stabilising (dV*/dt = -c |grad V*|^2 - (B^T grad V*)^2 / 2 < 0), so V* is the
+// value function, and its Hessian at 0 is 2 S: the Riccati solution.
+struct QuarticValue {
+  static constexpr int kNumStates = 2;
+  static constexpr int kNumControls = 1;
+  Eigen::Matrix2d s = (Eigen::Matrix2d() << 1.0, 0.3, 0.3, 0.6).finished();
+  Eigen::Matrix2d k = (Eigen::Matrix2d() << 0.0, 0.7, -0.7, 0.0).finished();
+  Eigen::Vector2d b = Eigen::Vector2d(0.4, 1.0);
+  double c = 0.5;
+  Eigen::Matrix<double, 1, 1> control_weight = Eigen::Matrix<double, 1, 1>::Identity();
+  Box<2> domain;
+
+  template <typename T>
+  void Gradient(const T* x, T* g) const {
+    const T sx0 = s(0, 0) * x[0] + s(0, 1) * x[1];
+    const T sx1 = s(1, 0) * x[0] + s(1, 1) * x[1];
+    const T y = x[0] * sx0 + x[1] * sx1;
+    g[0] = 2.0 * sx0 * (1.0 + 0.5 * y);
+    g[1] = 2.0 * sx1 * (1.0 + 0.5 * y);
+  }
+  template <typename T>
+  void Drift(const T* x, T* a) const {
+    T g[2];
+    Gradient(x, g);
+    a[0] = k(0, 1) * g[1] - c * g[0];
+    a[1] = k(1, 0) * g[0] - c * g[1];
+  }
+  template <typename T>
+  void InputMatrix(const T* /*x*/, T* out) const {
+    out[0] = T(b[0]);
+    out[1] = T(b[1]);
+  }
+  template <typename T>
+  T StateCost(const T* x) const {
+    T g[2];
+    Gradient(x, g);
+    const T p = b[0] * g[0] + b[1] * g[1];
+    return c * (g[0] * g[0] + g[1] * g[1]) + 0.25 * p * p;
+  }
+  bool ExactValue(const double* x, double* v) const {
+    const double y = x[0] * (s(0, 0) * x[0] + s(0, 1) * x[1]) + x[1] * (s(1, 0) * x[0] + s(1, 1) * x[1]);
+    *v = y + 0.25 * y * y;
+    return true;
+  }
+};
+
 // A small model with random beta (the residual tests need no trained model).
 template <typename Problem>
 ValueModel RandomModel(const Problem& problem, int num_hidden, uint64_t seed) {

@@ -100,5 +100,57 @@ TEST(ValueModel, OptionsValidation) {
   EXPECT_NE(error.find("slope"), std::string::npos);
 }
 
+// The Hessian constraint: V(0) = 0, grad V(0) = 0 and d2V/dx2(0) = 2 P for every beta (Jets of
+// Jets give the Hessian exactly), and Features/FeatureSlopes/Value/Gradient still describe one
+// function, now V = x^T P x + phi . beta.
+TEST(ValueModel, HessianConstraintPinsTheOriginHessian) {
+  for (Activation a : {Activation::kSwish, Activation::kTanh}) {
+    ValueModel model = RandomModel(OriginConstraint::kValueGradientHessian, a);
+    Eigen::Matrix3d p;
+    p << 2, 0.3, -0.1, 0.3, 1, 0.2, -0.1, 0.2, 0.5;
+    model.set_quadratic(p);
+    const double zero[3] = {0, 0, 0};
+    EXPECT_EQ(model.Value(zero), 0.0);
+    using Jet = ceres::Jet<double, 3>;
+    Jet x[3], g[3];
+    for (int i = 0; i < 3; ++i) x[i] = Jet(0.0, i);
+    model.Gradient(x, g);
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_NEAR(g[i].a, 0.0, 1e-15);
+      for (int k = 0; k < 3; ++k) EXPECT_NEAR(g[i].v[k], 2 * p(i, k), 1e-12) << i << k;
+    }
+    const double y[3] = {0.3, -0.7, 0.45};
+    Eigen::VectorXd phi(model.num_hidden()), d(model.num_hidden());
+    model.Features(y, phi.data());
+    model.FeatureSlopes(y, d.data());
+    const Eigen::Map<const Eigen::Vector3d> state(y);
+    EXPECT_NEAR(phi.dot(model.beta()) + state.dot(p * state), model.Value(y), 1e-13);
+    double gy[3], quadratic[3], g_auto[3];
+    model.Gradient(y, gy);
+    model.QuadraticGradient(y, quadratic);
+    model.GradientByAutoDiff<3>(y, model.beta().data(), g_auto);
+    const Eigen::Vector3d from_slopes = model.weights().transpose() * d.cwiseProduct(model.beta());
+    for (int i = 0; i < 3; ++i) {
+      double yp[3] = {y[0], y[1], y[2]}, ym[3] = {y[0], y[1], y[2]};
+      yp[i] += 1e-6;
+      ym[i] -= 1e-6;
+      EXPECT_NEAR(gy[i], (model.Value(yp) - model.Value(ym)) / 2e-6, 1e-7);
+      EXPECT_NEAR(gy[i], from_slopes[i] + quadratic[i], 1e-12);
+      EXPECT_NEAR(gy[i], g_auto[i], 1e-12);
+    }
+  }
+}
+
+// sigma'' against central differences of sigma', for both activations.
+TEST(Activation, SecondDerivative) {
+  for (Activation a : {Activation::kSwish, Activation::kTanh}) {
+    for (double z : {-3.0, -0.4, 0.0, 0.7, 2.5}) {
+      const double h = 1e-6;
+      const double numeric =
+          (ActivationDerivative(a, 1.3, z + h) - ActivationDerivative(a, 1.3, z - h)) / (2 * h);
+      EXPECT_NEAR(ActivationSecondDerivative(a, 1.3, z), numeric, 1e-8) << z;
+    }
+  }
+}
 }  // namespace
 }  // namespace xtfc

@@ -1,45 +1,9 @@
-// A user's own problem, solved through xtfc's installed public API.
-//
-// A damped nonlinear oscillator whose input gain grows with the displacement,
-//   x1' = -x1 + x2,   x2' = -x1 - x2 + (1 + x1^2) u,
-// with the running cost r(x) = 2 (x1^2 + x2^2) + x2^2 (1 + x1^2)^2 and u^2: built backwards
-// from V*(x) = x1^2 + x2^2 (then u* = -x2 (1 + x1^2)), so the answer is known exactly.
+// A user's own problem (oscillator.h), solved and verified through xtfc's installed public API.
 #include <cmath>
 #include <iostream>
 
+#include "oscillator.h"
 #include "xtfc/xtfc.h"
-
-struct Oscillator {
-  static constexpr int kNumStates = 2;
-  static constexpr int kNumControls = 1;
-
-  Eigen::Matrix<double, 1, 1> control_weight = Eigen::Matrix<double, 1, 1>::Identity();
-  xtfc::Box<2> domain;  // [-1, 1]^2
-
-  template <typename T>
-  void Drift(const T* x, T* a) const {
-    a[0] = -x[0] + x[1];
-    a[1] = -x[0] - x[1];
-  }
-  template <typename T>
-  void InputMatrix(const T* x, T* b) const {  // n x m, row-major
-    b[0] = T(0.0);
-    b[1] = 1.0 + x[0] * x[0];
-  }
-  template <typename T>
-  T StateCost(const T* x) const {
-    const T g = 1.0 + x[0] * x[0];
-    return 2.0 * (x[0] * x[0] + x[1] * x[1]) + x[1] * x[1] * g * g;
-  }
-  bool ExactValue(const double* x, double* v) const {
-    *v = x[0] * x[0] + x[1] * x[1];
-    return true;
-  }
-  bool ExactControl(const double* x, double* u) const {
-    u[0] = -x[1] * (1.0 + x[0] * x[0]);
-    return true;
-  }
-};
 
 int main() {
   const Oscillator problem;
@@ -68,7 +32,19 @@ int main() {
   policy.Control(x, u);
   std::cout << "u(0.5, -0.25) = " << u[0] << " (exact " << -x[1] * (1 + x[0] * x[0]) << ")\n";
 
+  // Where no closed form exists this is the check that counts: V and the closed loop against
+  // trajectory optimisation from starts over the whole domain, its corners first.
+  const xtfc::PointMatrix starts =
+      xtfc::SpreadPoints(problem.domain.lower, problem.domain.upper, 8, /*seed=*/3);
+  const xtfc::VerificationReport verified =
+      xtfc::Verify(problem, model, starts, xtfc::VerificationOptions());
+  std::cout << "verified " << verified.summary.verified << " starts: max |V - J_opt| / J_opt = "
+            << verified.summary.max_value_error << ", the closed loop "
+            << verified.summary.max_learned_gap << " above J_opt at worst\n";
+
   const bool ok = report.max_abs_value_error <= 1e-6 && report.max_abs_control_error <= 1e-5 &&
-                  stability.stabilising;
+                  stability.stabilising && verified.summary.verified == 8 &&
+                  verified.summary.max_value_error <= 1e-6 &&
+                  verified.summary.learned_worse_than_lqr == 0;
   return ok ? 0 : 1;
 }

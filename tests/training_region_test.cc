@@ -1,0 +1,112 @@
+// The training region: nothing added where closed loops stay in the domain, and the pendulum's
+// domain grown along the trajectories that leave it.
+#include "xtfc/training_region.h"
+
+#include "tests/test_problems.h"
+
+namespace xtfc {
+namespace {
+
+// Problem 2's optimal trajectories stay in [-1, 1]^2 (V* = x1^2 / 2 + x2^2 decreases along
+// them, and its level sets inside the box are ellipses inside it... up to the corners): the
+// region stays the domain and one solve is made.
+TEST(TrainingRegion, NothingAddedWhereTrajectoriesStayInside) {
+  const Nonlinear problem;
+  ValueModel model;
+  SolverSummary summary;
+  ASSERT_TRUE(Solve(problem, SolverOptions(), &model, &summary)) << summary.message;
+  EXPECT_EQ(summary.region_rounds, 1);
+  EXPECT_EQ(summary.region_points, 0);
+  EXPECT_EQ(summary.training_lower, problem.domain.lower);
+  EXPECT_EQ(summary.training_upper, problem.domain.upper);
+  EXPECT_EQ(summary.region_diverged, 0);
+  const TrajectoryTube tube = SampleTrajectoryTube(problem, model, problem.domain.lower,
+                                                   problem.domain.upper, TrainingRegionOptions(),
+                                                   100, 1);
+  EXPECT_EQ(tube.states_outside, 0);
+  EXPECT_EQ(tube.points.rows(), 0);
+  EXPECT_GE(tube.trajectories, 4 + 32);  // the corners and 16 per state
+}
+
+// The torque-limited pendulum (tanh limit, the driver's settings) cannot stop before
+// x1 = pi/2 from the box's upper corners: the region grows along those trajectories, the
+// training box holds them, and the closed loop from the domain's boundary stays inside it.
+TEST(TrainingRegion, GrowsAlongTrajectoriesThatLeave) {
+  Pendulum problem;
+  problem.control_limits.type = ControlLimitType::kTanh;
+  SolverOptions options;
+  options.model.num_hidden = 200;
+  options.num_points = 2000;
+  options.model.weight_scale = 1;
+  options.model.bias_scale = 1;
+  options.policy_iterations = 0;
+  ValueModel model;
+  SolverSummary summary;
+  ASSERT_TRUE(Solve(problem, options, &model, &summary)) << summary.message;
+  EXPECT_EQ(summary.region_rounds, 2) << summary.region_note;
+  EXPECT_EQ(summary.region_points, 1000);
+  EXPECT_EQ(summary.num_points, 3000);
+  EXPECT_LT(summary.training_lower[0], -M_PI / 2);
+  EXPECT_GT(summary.training_upper[0], M_PI / 2);
+  EXPECT_EQ(summary.region_states_outside, 0);
+  EXPECT_EQ(summary.region_diverged, 0);
+  // V and its own closed loop agree from the boundary (measured 4e-5 median).
+  EXPECT_LT(summary.region_median_gap, 1e-3);
+
+  // --training_region=domain, or one round, never grows it.
+  options.region.type = TrainingRegion::kDomain;
+  ASSERT_TRUE(Solve(problem, options, &model, &summary)) << summary.message;
+  EXPECT_EQ(summary.region_rounds, 1);
+  EXPECT_EQ(summary.training_upper, problem.domain.upper);
+  options.region.type = TrainingRegion::kTrajectories;
+  options.region.rounds = 1;
+  ASSERT_TRUE(Solve(problem, options, &model, &summary)) << summary.message;
+  EXPECT_EQ(summary.region_rounds, 1);
+  EXPECT_GT(summary.region_states_outside, 0);  // and it says the loop leaves the box
+}
+
+TEST(TrainingRegion, OptionsValidation) {
+  std::string error;
+  TrainingRegionOptions o;
+  EXPECT_TRUE(o.IsValid(&error)) << error;
+  o.rounds = 0;
+  EXPECT_FALSE(o.IsValid(&error));
+  EXPECT_NE(error.find("region_rounds"), std::string::npos);
+  o = TrainingRegionOptions();
+  o.point_share = 0;
+  EXPECT_FALSE(o.IsValid(&error));
+  o = TrainingRegionOptions();
+  o.max_growth = 1;
+  EXPECT_FALSE(o.IsValid(&error));
+  TrainingRegion r;
+  EXPECT_TRUE(StringToTrainingRegion("Trajectories", &r));
+  EXPECT_EQ(r, TrainingRegion::kTrajectories);
+  EXPECT_FALSE(StringToTrainingRegion("box", &r));
+}
+
+// The largest sublevel set inside the box for V = x^T P x (the double integrator's V*): c is
+// the least V on the boundary, min(p11 - p12^2 / p22, p22 - p12^2 / p11) on the edges, and V
+// decreases along the optimal closed loop everywhere in it.
+TEST(SublevelSet, LeastValueOnTheBoundary) {
+  const DoubleIntegrator problem;
+  ValueModel model(ValueModelOptions(), Eigen::Vector2d(1, 1));
+  const Linearization lin = Linearize(problem);
+  const Eigen::MatrixXd p = SolveLqr(lin.a, lin.b, lin.q, lin.r).p;
+  model.set_quadratic(p);
+  const PointMatrix grid = ValidationPoints(problem.domain.lower, problem.domain.upper, 1);
+  const SublevelReport report =
+      SublevelSet(problem, model, problem.domain.lower, problem.domain.upper, grid);
+  const double c = std::min(p(0, 0) - p(0, 1) * p(0, 1) / p(1, 1),
+                            p(1, 1) - p(0, 1) * p(0, 1) / p(0, 0));
+  // 20000 boundary samples resolve the minimum of a smooth quadratic to ~(4 / 20000)^2.
+  EXPECT_NEAR(report.level, c, 1e-6);
+  EXPECT_GE(report.level, c);
+  int inside = 0;
+  for (int i = 0; i < grid.rows(); ++i) inside += model.Value(grid.row(i).data()) <= report.level;
+  EXPECT_DOUBLE_EQ(report.domain_fraction, static_cast<double>(inside) / grid.rows());
+  EXPECT_GT(report.domain_fraction, 0.3);
+  EXPECT_EQ(report.not_decreasing, 0);
+}
+
+}  // namespace
+}  // namespace xtfc

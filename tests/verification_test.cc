@@ -1,0 +1,119 @@
+// Verify(): V and the closed loops against trajectory optimisation, on cases whose outcome is
+// known by construction.
+#include "xtfc/verification.h"
+
+#include <cmath>
+
+#include "tests/test_problems.h"
+
+namespace xtfc {
+namespace {
+
+// A model whose V is exactly s x^T P x: the LQR value scaled by s (beta = 0).
+template <typename Problem>
+ValueModel ScaledLqrValue(const Problem& problem, double s) {
+  ValueModel model(ValueModelOptions(), Eigen::VectorXd::Ones(Problem::kNumStates));
+  const Linearization lin = Linearize(problem);
+  model.set_quadratic(s * SolveLqr(lin.a, lin.b, lin.q, lin.r).p);
+  return model;
+}
+
+// The double integrator's V* is the LQR value: the exact model verifies to the optimiser's
+// accuracy, and its closed loop is the optimal (and the LQR) one.
+TEST(Verify, ExactModelVerifies) {
+  const DoubleIntegrator problem;
+  const PointMatrix starts = SpreadPoints(problem.domain.lower, problem.domain.upper, 6, 2);
+  const VerificationReport report =
+      Verify(problem, ScaledLqrValue(problem, 1.0), starts, VerificationOptions());
+  const VerificationSummary& s = report.summary;
+  EXPECT_EQ(s.starts, 6);
+  EXPECT_EQ(s.verified, 6);
+  EXPECT_EQ(s.optimizer_failures, 0);
+  // The optimiser's error on closed forms is 2e-9..4e-8 relative; 1e-6 is the bound.
+  EXPECT_LE(s.max_value_error, 1e-6);
+  EXPECT_LE(std::abs(s.max_learned_gap), 1e-6);
+  EXPECT_LE(std::abs(s.max_lqr_gap), 1e-6);
+  EXPECT_EQ(s.learned_worse_than_lqr, 0);
+  EXPECT_EQ(s.learned_not_converged, 0);
+  for (const StartVerification& v : report.starts) {
+    EXPECT_TRUE(v.optimizer_converged);
+    EXPECT_TRUE(v.learned_converged);
+    EXPECT_GT(v.j_opt, 0);
+  }
+}
+
+// V = 2 x^T P x: twice the optimum, and a closed loop with twice the LQR gain, which costs more
+// than the LQR (optimal here) from every start.
+TEST(Verify, WrongModelIsCaught) {
+  const DoubleIntegrator problem;
+  const PointMatrix starts = SpreadPoints(problem.domain.lower, problem.domain.upper, 5, 2);
+  const VerificationReport report =
+      Verify(problem, ScaledLqrValue(problem, 2.0), starts, VerificationOptions());
+  const VerificationSummary& s = report.summary;
+  EXPECT_EQ(s.verified, 5);
+  EXPECT_NEAR(s.median_value_error, 1.0, 1e-6);
+  EXPECT_NEAR(s.max_value_error, 1.0, 1e-6);
+  EXPECT_GT(s.median_learned_gap, 1e-3);
+  EXPECT_EQ(s.learned_worse_than_lqr, 5);
+}
+
+// Each start is independent: the thread count changes nothing, bit for bit.
+TEST(Verify, ThreadsDoNotChangeResults) {
+  Pendulum problem;
+  problem.control_limits.type = ControlLimitType::kTanh;
+  const ValueModel model = ScaledLqrValue(problem, 1.0);
+  const PointMatrix starts = SpreadPoints(problem.domain.lower, problem.domain.upper, 4, 2);
+  VerificationOptions one, two;
+  two.num_threads = 2;
+  const VerificationReport a = Verify(problem, model, starts, one);
+  const VerificationReport b = Verify(problem, model, starts, two);
+  ASSERT_EQ(a.starts.size(), b.starts.size());
+  for (size_t k = 0; k < a.starts.size(); ++k) {
+    EXPECT_EQ(a.starts[k].j_opt, b.starts[k].j_opt);
+    EXPECT_EQ(a.starts[k].j_learned, b.starts[k].j_learned);
+    EXPECT_EQ(a.starts[k].value_error, b.starts[k].value_error);
+  }
+}
+
+// A closed loop that did not converge counts as worse than the LQR; a NaN keeps the maximum NaN.
+TEST(Verify, SummaryCountsFailuresAndKeepsNaN) {
+  std::vector<StartVerification> starts(3);
+  for (StartVerification& v : starts) {
+    v.optimizer_success = v.optimizer_converged = v.learned_converged = true;
+    v.j_opt = 1;
+    v.j_opt_error = 1e-8;
+    v.value_error = 1e-4;
+    v.j_learned = v.j_lqr = 1.1;
+    v.learned_gap = v.lqr_gap = 0.1;
+  }
+  starts[1].learned_converged = false;
+  starts[2].value_error = std::nan("");
+  starts[2].optimizer_converged = true;
+  StartVerification failed;
+  failed.optimizer_message = "x";
+  starts.push_back(failed);
+  const VerificationSummary s = internal::Summarize(starts);
+  EXPECT_EQ(s.starts, 4);
+  EXPECT_EQ(s.verified, 3);
+  EXPECT_EQ(s.optimizer_failures, 1);
+  EXPECT_EQ(s.learned_not_converged, 1);
+  EXPECT_EQ(s.learned_worse_than_lqr, 1);
+  EXPECT_TRUE(std::isnan(s.max_value_error));
+}
+
+TEST(VerificationOptions, RejectsBadValues) {
+  std::string error;
+  VerificationOptions o;
+  EXPECT_TRUE(o.IsValid(&error)) << error;
+  o.num_threads = 0;
+  EXPECT_FALSE(o.IsValid(&error));
+  o = VerificationOptions();
+  o.substeps = 1;
+  EXPECT_FALSE(o.IsValid(&error));
+  o = VerificationOptions();
+  o.optimizer.tolerance = 2;
+  EXPECT_FALSE(o.IsValid(&error));
+}
+
+}  // namespace
+}  // namespace xtfc
