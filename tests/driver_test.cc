@@ -475,6 +475,19 @@ TEST_F(DriverTest, HonestVerdicts) {
   EXPECT_EQ(r.err.find("error:"), std::string::npos) << r.err;
 }
 
+// At the driver's seeds the clipped pendulum's grown region improves the boundary's closed loop
+// but wrecks the fit on the domain: rejected, and the summary says why.
+TEST_F(DriverTest, PendulumClippedRegionRejected) {
+  const Result r = Run(XTFC_PENDULUM, "--control_limit=clip --mc_trajectories=0 --output_dir=" +
+                                          dir_.string());
+  EXPECT_EQ(r.code, 5) << r.err;  // its closed loop from --x0 is poor, region or not
+  const nlohmann::json region = Summary(dir_)["training_region"];
+  EXPECT_EQ(region["rounds"], 1);
+  EXPECT_NE(region["note"].get<std::string>().find("the HJB residual on the domain grew"),
+            std::string::npos) << region;
+  EXPECT_EQ(region["upper"][1], 2.0);
+}
+
 // xtfc_verify checks a saved model; xtfc_eval warns about states outside its training box.
 TEST_F(DriverTest, VerifyAndEvalSavedModel) {
   const std::string model = (dir_ / "m.json").string();

@@ -65,6 +65,32 @@ TEST(TrainingRegion, GrowsAlongTrajectoriesThatLeave) {
   EXPECT_GT(summary.region_states_outside, 0);  // and it says the loop leaves the box
 }
 
+// Under the hard (clipped) limit the grown region is more than 200 features can fit: V and the
+// boundary's closed loop agree less, or the HJB residual on the domain itself grows more than
+// kRegionResidualGrowth allows (which one depends on the seeds; the driver test
+// PendulumClippedRegionRejected pins the second). The round is rejected and the domain's model
+// kept.
+TEST(TrainingRegion, RejectedWhereTheGrownFitFails) {
+  Pendulum problem;  // clipped
+  SolverOptions options;
+  options.model.num_hidden = 200;
+  options.num_points = 2000;
+  options.model.weight_scale = 1;
+  options.model.bias_scale = 1;
+  options.policy_iterations = 0;
+  ValueModel grown_model, domain_model;
+  SolverSummary grown, domain;
+  ASSERT_TRUE(Solve(problem, options, &grown_model, &grown)) << grown.message;
+  EXPECT_EQ(grown.region_rounds, 1);
+  EXPECT_EQ(grown.region_points, 0);
+  EXPECT_EQ(grown.region_note.rfind("not grown: ", 0), 0u) << grown.region_note;
+  EXPECT_EQ(grown.training_upper, problem.domain.upper);
+  // It is the domain-only model, bit for bit.
+  options.region.type = TrainingRegion::kDomain;
+  ASSERT_TRUE(Solve(problem, options, &domain_model, &domain)) << domain.message;
+  EXPECT_EQ(grown_model.beta(), domain_model.beta());
+}
+
 TEST(TrainingRegion, OptionsValidation) {
   std::string error;
   TrainingRegionOptions o;

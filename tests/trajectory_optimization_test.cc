@@ -10,7 +10,7 @@
 namespace xtfc {
 namespace {
 
-// The bound for the verifier against closed forms. Measured: 2e-9 to 4e-8.
+// The verifier against closed forms: relative error of J_opt (README, Verification).
 constexpr double kClosedFormTolerance = 1e-6;
 
 template <typename Problem>

@@ -40,6 +40,7 @@
 #include "xtfc/problem.h"
 #include "xtfc/sampling.h"
 #include "xtfc/training_region.h"
+#include "xtfc/validation.h"
 #include "xtfc/value_model.h"
 #include "xtfc/whitening.h"
 
@@ -610,6 +611,13 @@ bool SolveOnPoints(const Problem& problem, const SolverOptions& options, const P
 // the states the learned closed loop visits outside the domain and solves again, up to
 // options.region.rounds solves. On failure returns false with summary->message set; *model is
 // then unspecified.
+namespace internal {
+// How much the rms HJB residual on the domain's points may grow when the training region grows:
+// some growth is the price of fitting the states outside, but a fit that fails on the domain
+// cannot give V there, however the boundary's closed loop looks.
+constexpr double kRegionResidualGrowth = 10.0;
+}  // namespace internal
+
 template <typename Problem>
 bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* model,
            SolverSummary* summary) {
@@ -642,9 +650,9 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
       PointMatrix grown(domain_points.rows() + tube.points.rows(), n);
       grown << domain_points, tube.points;
       // The features keep the domain's scale: drawn for the larger box, the same neurons spread
-      // thinner over it and the domain's accuracy fell (pendulum with the tanh limit: the
-      // verified median error rose 1.6x, the worst 2.4x).
+      // thinner over it and the domain's accuracy fell.
       const ValueModel previous = *model;
+      const double domain_rms = Validate(problem, *model, domain_points).rms_residual;
       const SolverSummary previous_summary = *summary;
       if (!SolveOnPoints(problem, options, grown, domain_lower, domain_upper, model, summary)) {
         return false;
@@ -652,20 +660,27 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
       const TrajectoryTube after = SampleTrajectoryTube(problem, *model, domain_lower,
                                                         domain_upper, options.region, 0,
                                                         options.sampling_seed);
+      const double grown_rms = Validate(problem, *model, domain_points).rms_residual;
       VLOG(1) << "training region round " << round << ": closed-loop |J - V| / V median "
               << tube.median_gap << " -> " << after.median_gap << ", max " << tube.max_gap
-              << " -> " << after.max_gap;
+              << " -> " << after.max_gap << "; rms HJB residual on the domain " << domain_rms
+              << " -> " << grown_rms;
       // Kept only if V and its own closed loop agree better from the domain's boundary, at the
-      // median and at the worst start: a region larger than the model can fit made both worse
-      // (the clipped pendulum at 200 neurons: median 6.7e-3 -> 1.3e-2; the verified median
-      // error rose 17x).
-      if (!(after.median_gap <= tube.median_gap && after.max_gap < tube.max_gap)) {
+      // median and at the worst start, and the fit on the domain itself held: a region larger
+      // than the model can fit can improve the boundary's closed loop while V inside the
+      // domain, which is what the user asked for, gets far worse.
+      if (!(after.median_gap <= tube.median_gap && after.max_gap < tube.max_gap &&
+            grown_rms <= internal::kRegionResidualGrowth * domain_rms)) {
         const double seconds = summary->total_seconds;
         *model = previous;
         *summary = previous_summary;
         summary->total_seconds = seconds;
-        summary->region_note = "not grown: with the closed loop's states outside the domain "
-                               "added, V and the closed loop's cost agreed less";
+        summary->region_note =
+            grown_rms <= internal::kRegionResidualGrowth * domain_rms
+                ? "not grown: with the closed loop's states outside the domain added, V and the "
+                  "closed loop's cost agreed less"
+                : "not grown: with the closed loop's states outside the domain added, the HJB "
+                  "residual on the domain grew more than 10x";
         break;
       }
       points = grown;

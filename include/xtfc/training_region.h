@@ -49,8 +49,7 @@ const char* TrainingRegionToString(TrainingRegion region);
 struct TrainingRegionOptions {
   TrainingRegion type = TrainingRegion::kTrajectories;
   // Solves in all, the first on the domain; each further one adds the states that the last
-  // model's closed loop visited outside the region. 2 took the worst verified error of the
-  // detumbling problem with Q = diag(1, 2, 3) from 9.5% to 1.8% (README, "Training region").
+  // model's closed loop visited outside the region.
   int rounds = 2;
   // Closed-loop starts on the domain's boundary (BoundaryPoints: the corners first). 0: the
   // 2^n corners and 16 per state.

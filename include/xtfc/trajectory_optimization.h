@@ -9,17 +9,19 @@
 // and transcribed by direct multiple shooting: the states x_k and controls u_k at the mesh nodes
 // t_0 = 0 < ... < t_K = T are the unknowns, u(t) is piecewise linear between nodes, and each
 // interval is one classical RK4 step whose stage states X_ks carry the quadrature of the running
-// cost (weights b = 1/6, 1/3, 1/3, 1/6: exactly RK4 on the cost as an extra state). The box
-// limits are Ceres parameter bounds on u_k (kClip); the tanh limit's cost g is finite on the
-// open box, whose bounds it never reaches. Shooting state by state keeps open-loop-unstable
-// plants well conditioned (the pendulum's sin x1 doubles its error every 0.18 s).
+// cost (weights b = 1/6, 1/3, 1/3, 1/6: exactly RK4 on the cost as an extra state). Under the
+// tanh limit the unknowns are v_k with u_k = ubar tanh(v_k), whose cost is smooth and finite for
+// every v: no constraint. Shooting state by state keeps open-loop-unstable plants well
+// conditioned (the pendulum's sin x1 doubles its error every 0.18 s).
 //
-// Ceres solves least squares with bounds but not equality constraints, so the continuity
-// defects d_k = x_{k+1} - RK4(x_k, u_k, u_{k+1}) are enforced by the method of multipliers
-// (augmented Lagrangian): each outer iteration minimises the cost plus
-// sum_k lambda_k . d_k + rho/2 |d_k|^2 with Ceres' Levenberg-Marquardt on a sparse
-// (block-banded) normal-equations system (SuiteSparse), then sets lambda_k += rho d_k, until
-// every |d_k| is below defect_tolerance |x0|. The running cost enters as residuals whose squares
+// Ceres solves least squares, not equality-constrained problems, so the continuity defects
+// d_k = x_{k+1} - RK4(x_k, u_k, u_{k+1}) are enforced by the method of multipliers (augmented
+// Lagrangian): each outer iteration minimises the cost plus sum_k lambda_k . d_k + rho/2 |d_k|^2
+// with Ceres' Levenberg-Marquardt (dogleg where LM stalls) on a sparse (block-banded)
+// normal-equations system (SuiteSparse), then sets lambda_k += rho d_k, until every |d_k| is
+// below defect_tolerance |x0|. A clipped box is enforced the same way, by Powell-Hestenes-
+// Rockafellar multipliers on u_k's bounds (BoundPenalty): Ceres' own parameter bounds project
+// its steps and stall once many controls sit on a bound. The running cost enters as residuals whose squares
 // sum to it: the problem's StateCostResiduals where it has them (then Gauss-Newton is exact for
 // quadratic costs), else sqrt(r(x)); R's Cholesky factor for u^T R u; a smooth square root of
 // the tanh limit's cost.
