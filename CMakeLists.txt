@@ -22,7 +22,9 @@ find_package(Boost 1.71 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 
 add_library(xtfc
+  src/c_export.cc
   src/enum_strings.cc
+  src/folded_value.cc
   src/lqr.cc
   src/model_io.cc
   src/problem.cc
@@ -77,13 +79,15 @@ if(XTFC_BUILD_DRIVERS)
     target_link_libraries(xtfc_${driver} PRIVATE xtfc_driver)
     install(TARGETS xtfc_${driver} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
   endforeach()
-  foreach(tool eval verify)
+  foreach(tool eval verify export)
     add_executable(xtfc_${tool} problems/${tool}_main.cc)
     target_link_libraries(xtfc_${tool} PRIVATE xtfc_driver)
     install(TARGETS xtfc_${tool} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
   endforeach()
   add_executable(xtfc_bench tools/bench_main.cc)
   target_link_libraries(xtfc_bench PRIVATE xtfc_driver)
+  add_executable(xtfc_latency tools/latency_main.cc)
+  target_link_libraries(xtfc_latency PRIVATE xtfc_driver ${CMAKE_DL_LIBS})
 endif()
 
 if(XTFC_BUILD_TESTS)

@@ -24,6 +24,12 @@ xtfc_test(model_io_test)
 xtfc_test(trajectory_optimization_test)
 xtfc_test(verification_test)
 xtfc_test(training_region_test)
+xtfc_test(policy_test)
+# The exported C is compiled by the C compiler a user would use.
+find_program(XTFC_C_COMPILER NAMES cc gcc REQUIRED)
+xtfc_test(c_export_test)
+target_compile_definitions(c_export_test PRIVATE XTFC_C_COMPILER="${XTFC_C_COMPILER}")
+target_link_libraries(c_export_test PRIVATE ${CMAKE_DL_LIBS})
 
 if(XTFC_BUILD_DRIVERS)
   add_executable(driver_test driver_test.cc)
@@ -35,9 +41,10 @@ if(XTFC_BUILD_DRIVERS)
     XTFC_PENDULUM="$<TARGET_FILE:xtfc_pendulum>"
     XTFC_DETUMBLING="$<TARGET_FILE:xtfc_detumbling>"
     XTFC_EVAL="$<TARGET_FILE:xtfc_eval>"
-    XTFC_VERIFY="$<TARGET_FILE:xtfc_verify>")
+    XTFC_VERIFY="$<TARGET_FILE:xtfc_verify>"
+    XTFC_EXPORT="$<TARGET_FILE:xtfc_export>")
   add_dependencies(driver_test xtfc_double_integrator xtfc_nonlinear xtfc_pendulum
-    xtfc_detumbling xtfc_eval xtfc_verify)
+    xtfc_detumbling xtfc_eval xtfc_verify xtfc_export)
   gtest_discover_tests(driver_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endif()
 

@@ -488,6 +488,36 @@ TEST_F(DriverTest, PendulumClippedRegionRejected) {
   EXPECT_EQ(region["upper"][1], 2.0);
 }
 
+// xtfc_export writes the pair, folds a constant B in, asks for a hook where B varies, and
+// refuses bad input without writing anything.
+TEST_F(DriverTest, ExportWritesTheCPair) {
+  const std::string model = (dir_ / "m.json").string();
+  ASSERT_EQ(Run(XTFC_DOUBLE_INTEGRATOR, "--mc_trajectories=0 --save_model=" + model).code, 0);
+  Result r = Run(XTFC_EXPORT, "--model=" + model + " --prefix=di_ctl --output_dir=" +
+                                  (dir_ / "c").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(Slurp(dir_ / "c" / "di_ctl.h").find("int di_ctl_policy(const double x[2], double u[1]"),
+            std::string::npos);
+  EXPECT_NE(Slurp(dir_ / "c" / "di_ctl.c").find("static const double gain[1][2]"),
+            std::string::npos);
+  const std::string nonlinear = (dir_ / "nl.json").string();
+  ASSERT_EQ(Run(XTFC_NONLINEAR, "--mc_trajectories=0 --save_model=" + nonlinear).code, 0);
+  r = Run(XTFC_EXPORT, "--model=" + nonlinear + " --output_dir=" + (dir_ / "nl").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("supply xtfc_input_matrix"), std::string::npos) << r.out;
+  for (const std::string& bad :
+       {"--model=" + nonlinear + " --input_matrix=constant", "--model=" + model + " --prefix=9x",
+        "--model=" + model + " --input_matrix=maybe", "--model=" + (dir_ / "none.json").string(),
+        std::string("--output_dir=x")}) {
+    const fs::path out = dir_ / "bad";
+    r = Run(XTFC_EXPORT, bad + (bad.find("output_dir") == std::string::npos
+                                    ? " --output_dir=" + out.string() : ""));
+    EXPECT_EQ(r.code, 1) << bad << "\n" << r.err;
+    EXPECT_EQ(r.err.rfind("error: --", 0), 0u) << r.err;
+    EXPECT_FALSE(fs::exists(out)) << bad;
+  }
+}
+
 // xtfc_verify checks a saved model; xtfc_eval warns about states outside its training box.
 TEST_F(DriverTest, VerifyAndEvalSavedModel) {
   const std::string model = (dir_ / "m.json").string();

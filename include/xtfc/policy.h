@@ -5,11 +5,19 @@
 //   xtfc::Policy<MyProblem> policy(problem, model);
 //   double u[MyProblem::kNumControls];
 //   policy.Control(x, u);
+//   const double v = policy.Evaluate(x, u);          // V and u in one pass over the neurons
+//   policy.EvaluateBatch(states, &values, &controls);  // n x K states, threads optional
 
 #ifndef XTFC_POLICY_H_
 #define XTFC_POLICY_H_
 
+#include <algorithm>
+#include <thread>
+#include <vector>
+
+#include "Eigen/Core"
 #include "xtfc/control.h"
+#include "xtfc/folded_value.h"
 #include "xtfc/problem.h"
 #include "xtfc/value_model.h"
 
@@ -22,7 +30,7 @@ class Policy {
   static constexpr int kNumControls = Problem::kNumControls;
 
   Policy(const Problem& problem, const ValueModel& model)
-      : problem_(problem), model_(model), law_(MakeControlLaw(problem)) {}
+      : problem_(problem), model_(model), law_(MakeControlLaw(problem)), folded_(model) {}
 
   const Problem& problem() const { return problem_; }
   const ValueModel& model() const { return model_; }
@@ -52,6 +60,48 @@ class Policy {
     law_.Minimize(p, u);
   }
 
+  // V(x) and u(x) (and grad V into vx unless null) in one pass over the neurons: what a
+  // controller in a loop calls. Agrees with Value() and Control() to rounding.
+  double Evaluate(const double* x, double* u, double* vx = nullptr) const {
+    double g[kNumStates];
+    const double v = folded_.Evaluate(x, g);
+    ControlFromGradient(x, g, u);
+    if (vx != nullptr) std::copy(g, g + kNumStates, vx);
+    return v;
+  }
+
+  // The same for each column of states (n x K): values (K), controls (m x K) and, unless null,
+  // gradients (n x K). num_threads split the columns; the results do not depend on it.
+  void EvaluateBatch(const Eigen::Ref<const Eigen::MatrixXd>& states, Eigen::VectorXd* values,
+                     Eigen::MatrixXd* controls, Eigen::MatrixXd* gradients = nullptr,
+                     int num_threads = 1) const {
+    const int count = static_cast<int>(states.cols());
+    values->resize(count);
+    controls->resize(kNumControls, count);
+    if (gradients != nullptr) gradients->resize(kNumStates, count);
+    const int threads = std::max(1, std::min(num_threads, count / 256));
+    auto range = [&](int begin, int end) {
+      Eigen::VectorXd v;
+      Eigen::MatrixXd g;
+      folded_.EvaluateBatch(states.middleCols(begin, end - begin), &v, &g);
+      values->segment(begin, end - begin) = v;
+      for (int c = begin; c < end; ++c) {
+        ControlFromGradient(states.col(c).data(), g.col(c - begin).data(),
+                            controls->col(c).data());
+      }
+      if (gradients != nullptr) gradients->middleCols(begin, end - begin) = g;
+    };
+    if (threads == 1) {
+      range(0, count);
+      return;
+    }
+    std::vector<std::thread> workers;
+    for (int t = 0; t < threads; ++t) {
+      workers.emplace_back(range, count * t / threads, count * (t + 1) / threads);
+    }
+    for (std::thread& w : workers) w.join();
+  }
+
   // The closed loop x' = A(x) + B(x) u(x).
   template <typename T>
   void ClosedLoop(const T* x, T* xdot) const {
@@ -69,6 +119,7 @@ class Policy {
   Problem problem_;
   ValueModel model_;
   ControlLaw<kNumControls> law_;
+  FoldedValue folded_;
 };
 
 }  // namespace xtfc

@@ -3,14 +3,16 @@
 // One include for the whole public API:
 //   problem.h      what a problem struct provides; validation; linearisation at the origin
 //   control.h      u*(Vx) with and without box limits, the control cost g(u)
-//   value_model.h  V(x) = eta(x) - eta(0) [- grad eta(0) . x], the ELM free function
+//   value_model.h  V(x) = [x^T P x +] eta(x) - eta(0) [- grad eta(0) . x ...], the ELM
 //   sampling.h     collocation and validation points
 //   hjb_residual.h the per-point Ceres residual blocks (autodiff and structured)
 //   whitening.h    the same blocks on whitened coordinates beta = S^-1 R^-1 gamma
 //   lqr.h          the Riccati equation of the linearisation
 //   model_io.h     saving and loading a trained model (JSON)
+//   c_export.h     a trained controller as dependency-free C99 (xtfc_export)
 //   solver.h       SolverOptions, SolverSummary, Solve() and its steps
-//   policy.h       the learned controller u(x)
+//   folded_value.h V and grad V folded for evaluation, in one pass over the neurons
+//   policy.h       the learned controller u(x), one state or a batch
 //   simulation.h   closed-loop simulation (Boost.Odeint) and Monte Carlo statistics
 //   training_region.h  where the HJB is enforced: the domain and its closed loops' tube
 //   trajectory_optimization.h  the optimal cost from one start, by multiple shooting
@@ -21,7 +23,9 @@
 #define XTFC_XTFC_H_
 
 #include "xtfc/activation.h"
+#include "xtfc/c_export.h"
 #include "xtfc/control.h"
+#include "xtfc/folded_value.h"
 #include "xtfc/hjb_residual.h"
 #include "xtfc/lqr.h"
 #include "xtfc/model_io.h"
