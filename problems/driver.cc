@@ -508,52 +508,82 @@ bool ToNumber(const std::string& s, double* value) {
 }  // namespace
 
 // Reads n-column states; names gets the header's names or x1..xn.
-bool ReadStates(const char* flag, const std::string& path, int n, PointMatrix* states,
-                std::vector<std::string>* names, std::string* error) {
-  const std::string prefix = std::string("--") + flag + ": ";
-  std::ifstream in(path);
-  if (!in) {
-    *error = prefix + "cannot open " + path;
+bool StateReader::Open(const char* flag, const std::string& path, int num_states,
+                       std::string* error) {
+  prefix_ = std::string("--") + flag + ": ";
+  path_ = path;
+  n_ = num_states;
+  rows_ = 0;
+  line_number_ = 0;
+  names_.clear();
+  in_.close();
+  in_.clear();
+  if (std::filesystem::is_directory(path)) {
+    *error = prefix_ + path + " is a directory";
     return false;
   }
+  in_.open(path);
+  if (!in_) {
+    *error = prefix_ + "cannot open " + path;
+    return false;
+  }
+  return true;
+}
+
+bool StateReader::Next(int max_rows, PointMatrix* chunk, std::string* error) {
   std::vector<double> values;
-  names->clear();
-  std::string line;
-  int line_number = 0;
+  values.reserve(static_cast<size_t>(std::min(max_rows, 4096)) * n_);
   int rows = 0;
-  while (std::getline(in, line)) {
-    ++line_number;
+  std::string line;
+  std::vector<double> row(n_);
+  while (rows < max_rows && std::getline(in_, line)) {
+    ++line_number_;
     if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
     const std::vector<std::string> fields = SplitCsv(line);
-    if (static_cast<int>(fields.size()) != n) {
-      *error = prefix + "line " + std::to_string(line_number) + " has " +
-               std::to_string(fields.size()) + " columns, the model has " + std::to_string(n) +
+    if (static_cast<int>(fields.size()) != n_) {
+      *error = prefix_ + "line " + std::to_string(line_number_) + " has " +
+               std::to_string(fields.size()) + " columns, the model has " + std::to_string(n_) +
                " states";
       return false;
     }
-    std::vector<double> row(n);
     bool numeric = true;
-    for (int i = 0; i < n; ++i) numeric = numeric && ToNumber(fields[i], &row[i]);
+    for (int i = 0; i < n_; ++i) numeric = numeric && ToNumber(fields[i], &row[i]);
     if (!numeric) {
-      if (rows == 0 && names->empty()) {
-        *names = fields;  // the header
+      if (rows_ == 0 && names_.empty()) {
+        names_ = fields;  // the header
         continue;
       }
-      *error = prefix + "line " + std::to_string(line_number) + " is not " + std::to_string(n) +
-               " finite numbers";
+      *error = prefix_ + "line " + std::to_string(line_number_) + " is not " +
+               std::to_string(n_) + " finite numbers";
       return false;
     }
     values.insert(values.end(), row.begin(), row.end());
     ++rows;
+    ++rows_;
   }
-  if (rows == 0) {
-    *error = prefix + path + " holds no states";
+  if (in_.bad()) {
+    *error = prefix_ + "cannot read " + path_;
     return false;
   }
-  if (names->empty()) {
-    for (int i = 0; i < n; ++i) names->push_back("x" + std::to_string(i + 1));
+  if (rows == 0 && rows_ == 0) {
+    *error = prefix_ + path_ + " holds no states";
+    return false;
   }
-  *states = Eigen::Map<PointMatrix>(values.data(), rows, n);
+  if (names_.empty()) {
+    for (int i = 0; i < n_; ++i) names_.push_back("x" + std::to_string(i + 1));
+  }
+  *chunk = Eigen::Map<PointMatrix>(values.data(), rows, n_);
+  return true;
+}
+
+bool ReadStates(const char* flag, const std::string& path, int n, PointMatrix* states,
+                std::vector<std::string>* names, std::string* error) {
+  StateReader reader;
+  if (!reader.Open(flag, path, n, error) ||
+      !reader.Next(std::numeric_limits<int>::max(), states, error)) {
+    return false;
+  }
+  *names = reader.names();
   return true;
 }
 
@@ -609,18 +639,27 @@ bool RestoreProblemFlags(const SavedModel& saved, std::string* error) {
   return true;
 }
 
-int WarnOutsideTrainingBox(const SavedModel& saved, const PointMatrix& states) {
+int CountOutsideTrainingBox(const SavedModel& saved, const PointMatrix& states) {
   int outside = 0;
   for (int r = 0; r < states.rows(); ++r) {
     const Eigen::VectorXd x = states.row(r).transpose();
     outside += ((x - saved.training_lower).array() < 0).any() ||
                ((x - saved.training_upper).array() > 0).any();
   }
+  return outside;
+}
+
+void WarnOutsideTrainingBox(int64_t outside, int64_t total) {
   if (outside > 0) {
-    std::cerr << "warning: " << outside << " of " << states.rows()
+    std::cerr << "warning: " << outside << " of " << total
               << " states lie outside the model's training box, where the HJB was not "
                  "enforced: V and u there are extrapolated\n";
   }
+}
+
+int WarnOutsideTrainingBox(const SavedModel& saved, const PointMatrix& states) {
+  const int outside = CountOutsideTrainingBox(saved, states);
+  WarnOutsideTrainingBox(outside, states.rows());
   return outside;
 }
 

@@ -19,6 +19,8 @@
 #ifndef XTFC_PROBLEMS_DRIVER_H_
 #define XTFC_PROBLEMS_DRIVER_H_
 
+#include <cstdint>
+#include <fstream>
 #include <iostream>
 #include <string>
 #include <vector>
@@ -62,6 +64,25 @@ bool ParseVectorFlag(const char* flag, const std::string& text, int size, bool b
 bool ReadStates(const char* flag, const std::string& path, int n, PointMatrix* states,
                 std::vector<std::string>* names, std::string* error);
 
+// The same a chunk at a time, for files larger than memory: Next gives up to max_rows states
+// (0 at the end of the file) and fails on the first bad line with ReadStates' message.
+class StateReader {
+ public:
+  bool Open(const char* flag, const std::string& path, int num_states, std::string* error);
+  bool Next(int max_rows, PointMatrix* chunk, std::string* error);
+  // Known once the first chunk is read.
+  const std::vector<std::string>& names() const { return names_; }
+  int64_t rows() const { return rows_; }
+
+ private:
+  std::ifstream in_;
+  std::string prefix_, path_;
+  int n_ = 0;
+  int64_t rows_ = 0;
+  int64_t line_number_ = 0;
+  std::vector<std::string> names_;
+};
+
 // Sets the problem's flags to the values saved with a model, so that BuildProblem rebuilds the
 // problem it was trained on.
 bool RestoreProblemFlags(const SavedModel& saved, std::string* error);
@@ -73,6 +94,8 @@ std::string VerificationSummaryJson(const VerificationReport& report,
 
 // Warns on stderr how many states lie outside the model's training box; returns that count.
 int WarnOutsideTrainingBox(const SavedModel& saved, const PointMatrix& states);
+int CountOutsideTrainingBox(const SavedModel& saved, const PointMatrix& states);
+void WarnOutsideTrainingBox(int64_t outside, int64_t total);
 
 // Lower-cased copy, for Ceres' upper-case enum names.
 std::string Lower(std::string s);

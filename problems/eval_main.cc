@@ -3,9 +3,15 @@
 //   xtfc_eval --model=model.json --points=states.csv [--out=values.csv]
 //
 // states.csv: one state per row, n columns, an optional header. The output CSV has a header: the
-// state columns (the input's names, or x1..xn), then V, dV_dx1..dV_dxn and u1..um.
+// state columns (the input's names, or x1..xn), then V, dV_dx1..dV_dxn and u1..um, each number
+// in the shortest form that reads back to the same double. The file is streamed in chunks
+// through Policy::EvaluateBatch, so its size is not bounded by memory.
 
+#include <unistd.h>
+
+#include <charconv>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <iomanip>
 #include <iostream>
@@ -38,35 +44,85 @@ int Evaluate(const SavedModel& saved) {
                 std::to_string(saved.model.num_states()) + " and " +
                 std::to_string(saved.num_controls));
   }
-  PointMatrix states;
-  std::vector<std::string> names;
-  if (!ReadStates("points", FLAGS_points, n, &states, &names, &error)) return Fail(error);
-  WarnOutsideTrainingBox(saved, states);
+  StateReader reader;
+  if (!reader.Open("points", FLAGS_points, n, &error)) return Fail(error);
+  // --out is written next to its final name and renamed into place once every row is done, so
+  // a bad line leaves no file; standard output streams.
+  const std::string temporary =
+      FLAGS_out.empty() ? "" : FLAGS_out + ".tmp-" + std::to_string(getpid());
+  std::ofstream file;
+  if (!temporary.empty()) {
+    file.open(temporary, std::ios::binary | std::ios::trunc);
+    if (!file) return Fail("--out: cannot write " + FLAGS_out);
+  }
+  std::ostream& out = temporary.empty() ? std::cout : file;
+  auto fail = [&](const std::string& message) {
+    if (!temporary.empty()) {
+      file.close();
+      std::remove(temporary.c_str());
+    }
+    return Fail(message);
+  };
 
   const Policy<Problem> policy(problem, saved.model);
-  std::ostringstream out;
-  out << std::setprecision(17);
-  for (const std::string& name : names) out << name << ",";
-  out << "V";
-  for (int i = 0; i < n; ++i) out << ",dV_dx" << i + 1;
-  for (int k = 0; k < m; ++k) out << ",u" << k + 1;
-  out << "\n";
-  for (int r = 0; r < states.rows(); ++r) {
-    const double* x = states.row(r).data();
-    double vx[n], u[m];
-    policy.Gradient(x, vx);
-    policy.ControlFromGradient(x, vx, u);
-    for (int i = 0; i < n; ++i) out << x[i] << ",";
-    out << policy.Value(x);
-    for (int i = 0; i < n; ++i) out << "," << vx[i];
-    for (int k = 0; k < m; ++k) out << "," << u[k];
-    out << "\n";
+  // Rows per batch: large enough for the batch evaluation's matrix products, small enough that
+  // memory does not grow with the file.
+  constexpr int kChunk = 4096;
+  PointMatrix states;
+  Eigen::VectorXd values;
+  Eigen::MatrixXd controls, gradients;
+  std::string text;
+  char number[32];
+  auto put = [&](double value) {
+    // Shortest representation that reads back to the same double.
+    const std::to_chars_result r = std::to_chars(number, number + sizeof(number), value);
+    text.append(number, r.ptr);
+  };
+  int64_t outside = 0;
+  for (bool first = true;; first = false) {
+    if (!reader.Next(kChunk, &states, &error)) return fail(error);
+    if (first) {
+      for (const std::string& name : reader.names()) text += name + ",";
+      text += "V";
+      for (int i = 0; i < n; ++i) text += ",dV_dx" + std::to_string(i + 1);
+      for (int k = 0; k < m; ++k) text += ",u" + std::to_string(k + 1);
+      text += "\n";
+    }
+    if (states.rows() == 0) break;
+    outside += CountOutsideTrainingBox(saved, states);
+    policy.EvaluateBatch(states.transpose(), &values, &controls, &gradients);
+    for (int r = 0; r < states.rows(); ++r) {
+      for (int i = 0; i < n; ++i) {
+        put(states(r, i));
+        text += ',';
+      }
+      put(values[r]);
+      for (int i = 0; i < n; ++i) {
+        text += ',';
+        put(gradients(i, r));
+      }
+      for (int k = 0; k < m; ++k) {
+        text += ',';
+        put(controls(k, r));
+      }
+      text += '\n';
+    }
+    out << text;
+    text.clear();
+    if (!out) return fail(temporary.empty() ? "cannot write to standard output"
+                                            : "--out: cannot write " + FLAGS_out);
   }
-  if (FLAGS_out.empty()) {
-    std::cout << out.str();
-    return kSuccess;
+  out << text;
+  WarnOutsideTrainingBox(outside, reader.rows());
+  if (temporary.empty()) {
+    out.flush();
+    return out ? kSuccess : Fail("cannot write to standard output");
   }
-  if (!WriteFileAtomically(FLAGS_out, out.str(), &error)) return Fail("--out: " + error);
+  file.close();
+  if (!file || std::rename(temporary.c_str(), FLAGS_out.c_str()) != 0) {
+    std::remove(temporary.c_str());
+    return Fail("--out: cannot write " + FLAGS_out);
+  }
   return kSuccess;
 }
 

@@ -35,6 +35,7 @@ if(XTFC_BUILD_DRIVERS)
   add_executable(driver_test driver_test.cc)
   target_link_libraries(driver_test PRIVATE xtfc::xtfc GTest::gtest GTest::gtest_main
     nlohmann_json::nlohmann_json)
+  target_include_directories(driver_test PRIVATE ${PROJECT_SOURCE_DIR})
   target_compile_definitions(driver_test PRIVATE
     XTFC_DOUBLE_INTEGRATOR="$<TARGET_FILE:xtfc_double_integrator>"
     XTFC_NONLINEAR="$<TARGET_FILE:xtfc_nonlinear>"

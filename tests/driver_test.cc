@@ -2,8 +2,11 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <iomanip>
 #include <limits>
 #include <fstream>
 #include <sstream>
@@ -12,6 +15,9 @@
 
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
+#include "problems/nonlinear.h"
+#include "xtfc/model_io.h"
+#include "xtfc/policy.h"
 #include "xtfc/solver.h"
 
 namespace {
@@ -415,6 +421,54 @@ TEST_F(DriverTest, EvalRejectsBadInput) {
     EXPECT_EQ(r.code, 1) << c.args;
     EXPECT_NE(r.err.find(c.expect), std::string::npos) << c.args << ": " << r.err;
     EXPECT_FALSE(fs::exists(dir_ / "never.csv"));
+  }
+}
+
+// Streaming across chunks: every row of a file larger than one chunk, equal to the library's
+// values; a bad line in a later chunk still leaves no --out file behind, nor a temporary.
+TEST_F(DriverTest, EvalStreamsLargeFiles) {
+  const fs::path model = dir_ / "model.json";
+  ASSERT_EQ(Run(XTFC_NONLINEAR, "--mc_trajectories=0 --save_model=" + model.string()).code, 0);
+  xtfc::SavedModel saved;
+  std::string error;
+  ASSERT_TRUE(xtfc::LoadModel(model.string(), &saved, &error)) << error;
+  const xtfc::Nonlinear problem;
+  const xtfc::Policy<xtfc::Nonlinear> policy(problem, saved.model);
+  const int rows = 10000;
+  {
+    std::ofstream good(dir_ / "good.csv"), bad(dir_ / "bad.csv");
+    good << std::setprecision(17);
+    bad << std::setprecision(17);
+    for (int r = 0; r < rows; ++r) {
+      const double x1 = std::sin(0.37 * r), x2 = std::cos(0.11 * r);
+      good << x1 << "," << x2 << "\n";
+      bad << (r == 6000 ? std::string("0.1,abc") : std::to_string(x1) + "," + std::to_string(x2))
+          << "\n";
+    }
+  }
+  Result r = Run(XTFC_EVAL, "--model=" + model.string() + " --points=" +
+                                (dir_ / "good.csv").string() + " --out=" + (dir_ / "v.csv").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  std::ifstream in(dir_ / "v.csv");
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line, "x1,x2,V,dV_dx1,dV_dx2,u1");
+  int count = 0;
+  while (std::getline(in, line)) {
+    double x[2], v, g[2], u;
+    ASSERT_EQ(std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf,%lf,%lf", &x[0], &x[1], &v, &g[0], &g[1], &u), 6);
+    double u_lib[1], g_lib[2];
+    EXPECT_NEAR(v, policy.Evaluate(x, u_lib, g_lib), 1e-12) << line;
+    EXPECT_NEAR(u, u_lib[0], 1e-12);
+    ++count;
+  }
+  EXPECT_EQ(count, rows);
+  r = Run(XTFC_EVAL, "--model=" + model.string() + " --points=" + (dir_ / "bad.csv").string() +
+                         " --out=" + (dir_ / "never.csv").string());
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("--points: line 6001 is not 2 finite numbers"), std::string::npos) << r.err;
+  for (const auto& entry : fs::directory_iterator(dir_)) {
+    EXPECT_EQ(entry.path().filename().string().find("never.csv"), std::string::npos);
   }
 }
 
