@@ -260,6 +260,9 @@ struct Verdict {
   double fit_ratio = 0;  // rms HJB residual / rms r(x) on the validation points
 };
 
+// V's rounding bound, relative to max |V|, above which a driver warns.
+constexpr double kRoundingWarning = 1e-6;
+
 Verdict Judge(const RunRecord& r) {
   Verdict v;
   std::ostringstream out;
@@ -403,6 +406,8 @@ std::string SummaryJson(const RunRecord& r) {
       {"points", v.points},
       {"max_abs_residual", v.max_abs_residual},
       {"rms_residual", v.rms_residual},
+      {"max_abs_value", v.max_abs_value},
+      {"max_value_rounding", v.max_value_rounding},
       {"max_abs_value_error", NumberOrNull(v.has_exact_value, v.max_abs_value_error)},
       {"rms_value_error", NumberOrNull(v.has_exact_value, v.rms_value_error)},
       {"max_abs_control_error", NumberOrNull(v.has_exact_control, v.max_abs_control_error)},
@@ -1061,6 +1066,8 @@ int Report(const RunRecord& r) {
   out << "  total              " << s.total_seconds << " s\n";
   out << "validation on " << v.points << " held-out points\n";
   out << "  HJB residual       max " << v.max_abs_residual << ", rms " << v.rms_residual << "\n";
+  out << "  V rounding         " << v.max_value_rounding << " (max |V| " << v.max_abs_value
+      << ", max |beta| " << r.model.beta().cwiseAbs().maxCoeff() << ")\n";
   if (v.has_exact_value) {
     out << "  |V - V*|           max " << v.max_abs_value_error << ", rms " << v.rms_value_error
         << " (max |V*| " << v.max_abs_exact_value << ")\n";
@@ -1117,6 +1124,13 @@ int Report(const RunRecord& r) {
   const Verdict verdict = Judge(r);
   for (const std::string& message : verdict.messages) {
     std::cerr << "verdict: " << message << "\n";
+  }
+  // A V whose weights cancel is noise at the rounding level, whatever the fit's residual says.
+  if (v.max_value_rounding > kRoundingWarning * v.max_abs_value) {
+    std::cerr << std::setprecision(3) << "warning: V carries rounding near "
+              << v.max_value_rounding << " (max |V| " << v.max_abs_value << "): the fit's weights "
+              << "cancel (max |beta| " << r.model.beta().cwiseAbs().maxCoeff()
+              << "); --regularization bounds them\n";
   }
   // Local stability at the origin does not make the policy good everywhere: say so when closed-
   // loop runs from the domain fail.

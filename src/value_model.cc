@@ -83,6 +83,19 @@ void ValueModel::Features(const double* x, double* phi) const {
   }
 }
 
+double ValueModel::RoundingScale(const double* x) const {
+  double scale = std::abs(QuadraticValue(x));
+  for (int j = 0; j < num_hidden(); ++j) {
+    const double z = PreActivation(j, x);
+    const double wx = z - biases_[j];
+    scale += std::abs(beta_[j]) *
+             (std::abs(ActivationValue(options_.activation, options_.slope, z)) +
+              std::abs(sigma_at_origin_[j]) + std::abs(slope_at_origin_[j] * wx) +
+              0.5 * std::abs(curvature_at_origin_[j]) * wx * wx);
+  }
+  return scale;
+}
+
 void ValueModel::FeatureSlopes(const double* x, double* d) const {
   for (int j = 0; j < num_hidden(); ++j) {
     const double z = PreActivation(j, x);

@@ -542,6 +542,18 @@ TEST_F(DriverTest, PendulumClippedRegionRejected) {
   EXPECT_EQ(region["upper"][1], 2.0);
 }
 
+// A fit whose weights cancel is said to carry rounding; bounded weights are not.
+TEST_F(DriverTest, RoundingWarning) {
+  Result r = Run(XTFC_NONLINEAR, "--u_max=0.5 --mc_trajectories=0 --output_dir=" +
+                                     (dir_ / "a").string());
+  EXPECT_NE(r.err.find("warning: V carries rounding near"), std::string::npos) << r.err;
+  EXPECT_GT(Summary(dir_ / "a")["validation"]["max_value_rounding"].get<double>(), 1e-6);
+  r = Run(XTFC_NONLINEAR, "--u_max=0.5 --mc_trajectories=0 --regularization=1e-24");
+  EXPECT_EQ(r.err.find("warning: V carries rounding"), std::string::npos) << r.err;
+  r = Run(XTFC_NONLINEAR, "--mc_trajectories=0");
+  EXPECT_EQ(r.err.find("warning: V carries rounding"), std::string::npos) << r.err;
+}
+
 // xtfc_export writes the pair, folds a constant B in, asks for a hook where B varies, and
 // refuses bad input without writing anything.
 TEST_F(DriverTest, ExportWritesTheCPair) {

@@ -1,5 +1,6 @@
 #include "xtfc/value_model.h"
 
+#include <limits>
 #include <random>
 
 #include "ceres/jet.h"
@@ -36,6 +37,24 @@ TEST(ValueModel, OriginConstraints) {
     value.Gradient(zero, g);
     EXPECT_GT(std::abs(g[0]) + std::abs(g[1]) + std::abs(g[2]), 1e-3);
   }
+}
+
+// The rounding bound covers what two evaluation orders of V actually differ by, and grows with
+// the weights: with beta scaled by 1e12 (a fit whose weights cancel) V is noise far above 1e-16.
+TEST(ValueModel, RoundingScaleBoundsTheRounding) {
+  ValueModel model = RandomModel(OriginConstraint::kValueGradientHessian, Activation::kSwish);
+  const double x[3] = {0.3, -0.2, 0.1};
+  const double eps = std::numeric_limits<double>::epsilon();
+  EXPECT_GE(model.RoundingScale(x), std::abs(model.Value(x)));
+  const double small = model.RoundingScale(x);
+  *model.mutable_beta() *= 1e12;
+  EXPECT_NEAR(model.RoundingScale(x), 1e12 * small, 1e-6 * 1e12 * small);
+  // V in another order: each feature's terms summed over the neurons first.
+  double by_terms = 0;
+  Eigen::VectorXd phi(model.num_hidden());
+  model.Features(x, phi.data());
+  for (int j = model.num_hidden() - 1; j >= 0; --j) by_terms += model.beta()[j] * phi[j];
+  EXPECT_LE(std::abs(by_terms - model.Value(x)), eps * model.RoundingScale(x));
 }
 
 // Features, slopes, Value and both gradients describe one function: V = phi . beta, grad V =

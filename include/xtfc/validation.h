@@ -35,6 +35,11 @@ struct ValidationReport {
   int points = 0;
   double max_abs_residual = 0;
   double rms_residual = 0;
+  double max_abs_value = 0;  // max |V| over the points
+  // A first-order bound of V's own rounding error, eps * ValueModel::RoundingScale(x), at its
+  // largest over the points. Where a fit's weights cancel (|beta| ~ 1e13 against V ~ 1) it is
+  // far above the fit's error and V is noise at that level, in any evaluation order.
+  double max_value_rounding = 0;
   // Only where the problem knows V* (and u*) for its parameters.
   bool has_exact_value = false;
   double max_abs_value_error = 0;
@@ -76,6 +81,10 @@ ValidationReport Validate(const Problem& problem, const ValueModel& model,
     report.max_abs_residual = std::max(report.max_abs_residual, std::abs(res));
     sum_res2 += res * res;
     const double v = model.Value(x);
+    report.max_abs_value = std::max(report.max_abs_value, std::abs(v));
+    report.max_value_rounding =
+        std::max(report.max_value_rounding,
+                 std::numeric_limits<double>::epsilon() * model.RoundingScale(x));
     double v_exact = nan;
     if (all_value && ExactValue(problem, x, &v_exact)) {
       const double err = std::abs(v - v_exact);

@@ -104,6 +104,10 @@ class ValueModel {
   void Features(const double* x, double* phi) const;
   // d(x), N values: dphi_j/dx = d_j(x) w_j, so Vx = W^T (d .* beta).
   void FeatureSlopes(const double* x, double* d) const;
+  // sum_j |beta_j| (|sigma(z_j)| + |sigma(b_j)| + |sigma'(b_j) w_j.x| + |sigma''(b_j) (w_j.x)^2| / 2)
+  // (+ |x^T P x|): the size of the terms whose rounding V's value carries. Times machine epsilon,
+  // a first-order bound of V's rounding error.
+  double RoundingScale(const double* x) const;
 
   // V(x) and Vx(x) for the current beta; T may be a Jet in x (the linearisation at the origin).
   template <typename T>
