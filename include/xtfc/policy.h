@@ -61,7 +61,8 @@ class Policy {
   }
 
   // V(x) and u(x) (and grad V into vx unless null) in one pass over the neurons: what a
-  // controller in a loop calls. Agrees with Value() and Control() to rounding.
+  // controller in a loop calls. Agrees with Value() and Control() to rounding: eps times
+  // ValueModel::RoundingScale, which is large only where the weights cancel.
   double Evaluate(const double* x, double* u, double* vx = nullptr) const {
     double g[kNumStates];
     const double v = folded_.Evaluate(x, g);

@@ -50,8 +50,7 @@ const char* OriginConstraintToString(OriginConstraint constraint);
 
 struct ValueModelOptions {
   // Hidden neurons N. More neurons lower the attainable residual until the feature matrix
-  // becomes numerically rank deficient; the LM cost grows as N^2 per point. 100 reaches
-  // max |V - V*| ~ 5e-12 (Problem 1) and ~ 1e-12 (Problem 2) in ~0.03 s.
+  // becomes numerically rank deficient; the LM cost grows as N^2 per point (README, Results).
   int num_hidden = 100;
   Activation activation = Activation::kSwish;
   // The s in sigma(z) = z * sigmoid(s z) (or tanh(s z)).
