@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
@@ -124,6 +125,11 @@ bool SaveModel(const std::string& path, const SavedModel& saved, std::string* er
 }
 
 bool LoadModel(const std::string& path, SavedModel* saved, std::string* error) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) {
+    *error = path + " is a directory, not a model file";
+    return false;
+  }
   std::ifstream in(path);
   if (!in) {
     *error = "cannot open " + path + ": " + std::strerror(errno);
@@ -142,8 +148,9 @@ bool LoadModel(const std::string& path, SavedModel* saved, std::string* error) {
   if (!j.contains("format_version") || !j["format_version"].is_number_integer()) {
     return fail("no format_version: not an xtfc model file");
   }
-  if (j["format_version"].get<int>() != kModelFormatVersion) {
-    return fail("format_version " + std::to_string(j["format_version"].get<int>()) +
+  // Read wide: get<int>() would take 4294967297 for 1.
+  if (j["format_version"].get<int64_t>() != kModelFormatVersion) {
+    return fail("format_version " + std::to_string(j["format_version"].get<int64_t>()) +
                 " is not supported (this build reads " + std::to_string(kModelFormatVersion) +
                 ")");
   }

@@ -415,6 +415,8 @@ TEST_F(DriverTest, EvalRejectsBadInput) {
        "not valid JSON"},
       {"--model=" + (dir_ / "nope.json").string() + " --points=" + (dir_ / "text.csv").string(),
        "cannot open"},
+      {"--model=" + dir_.string() + " --points=" + (dir_ / "text.csv").string(), "is a directory"},
+      {"--model=" + model.string() + " --points=" + dir_.string(), "is a directory"},
   };
   for (const auto& c : cases) {
     const Result r = Run(XTFC_EVAL, c.args + " --out=" + (dir_ / "never.csv").string());

@@ -82,8 +82,14 @@ TEST_F(ModelIoTest, RejectsBadFiles) {
   expect_error(edit("\"num_states\": 2", "\"num_states\": 3"), "weights row");
   expect_error(edit("\"activation\": \"swish\"", "\"activation\": \"relu\""), "activation");
   expect_error(edit("\"beta\": [", "\"beta\": [\"x\","), "beta");
+  // 2^32 + 1 is not 1.
+  expect_error(edit("\"format_version\": 1", "\"format_version\": 4294967297"),
+               "format_version 4294967297");
   EXPECT_FALSE(LoadModel(Path("missing.json"), &loaded, &error));
   EXPECT_NE(error.find("cannot open"), std::string::npos);
+  std::filesystem::create_directories(Path("a_directory"));
+  EXPECT_FALSE(LoadModel(Path("a_directory"), &loaded, &error));
+  EXPECT_NE(error.find("is a directory"), std::string::npos) << error;
 }
 
 TEST_F(ModelIoTest, UnwritablePathFailsCleanly) {
