@@ -232,6 +232,8 @@ nlohmann::json Settings() {
       settings[flag.name] = flag.current_value;
     } else if (flag.type == "double") {
       settings[flag.name] = std::stod(flag.current_value);
+    } else if (flag.type == "uint64") {
+      settings[flag.name] = std::stoull(flag.current_value);
     } else {
       settings[flag.name] = std::stoll(flag.current_value);
     }
@@ -259,6 +261,9 @@ struct Verdict {
   std::vector<std::string> messages;
   double fit_ratio = 0;  // rms HJB residual / rms r(x) on the validation points
 };
+
+// More closed-loop runs than anyone reads; also keeps 1 + count and the sample buffers in range.
+constexpr int kMaxTrajectories = 1000000;
 
 // V's rounding bound, relative to max |V|, above which a driver warns.
 constexpr double kRoundingWarning = 1e-6;
@@ -551,10 +556,11 @@ bool StateReader::Next(int max_rows, PointMatrix* chunk, std::string* error) {
                " states";
       return false;
     }
-    bool numeric = true;
-    for (int i = 0; i < n_; ++i) numeric = numeric && ToNumber(fields[i], &row[i]);
-    if (!numeric) {
-      if (rows_ == 0 && names_.empty()) {
+    int numbers = 0;
+    for (int i = 0; i < n_; ++i) numbers += ToNumber(fields[i], &row[i]);
+    if (numbers < n_) {
+      // A header has no numbers: "0.1,abc" is a bad first row, not names.
+      if (rows_ == 0 && names_.empty() && numbers == 0) {
         names_ = fields;  // the header
         continue;
       }
@@ -673,6 +679,8 @@ void Init(const char* usage, int* argc, char*** argv) {
   gflags::ParseCommandLineFlags(argc, argv, true);
   google::InitGoogleLogging((*argv)[0]);
   FLAGS_logtostderr = true;
+  // Every input is a flag: a stray word is a typo (a missing "--"), not something to ignore.
+  if (*argc > 1) std::exit(Fail(std::string("unexpected argument '") + (*argv)[1] + "'"));
 }
 
 bool WriteFileAtomically(const std::string& path, const std::string& text, std::string* error) {
@@ -691,6 +699,10 @@ int Fail(const std::string& message) {
 
 bool ParseList(const std::string& text, std::vector<double>* values, std::string* error) {
   values->clear();
+  if (!text.empty() && text.back() == ',') {
+    *error = "empty value after the last ','";
+    return false;
+  }
   std::stringstream in(text);
   std::string item;
   while (std::getline(in, item, ',')) {
@@ -786,6 +798,24 @@ bool ParseProblemFlags(int num_states, int num_controls, Eigen::VectorXd* lower,
   }
   if (!internal::ValidateControlLimits(*limit_type, *u_min, *u_max, *control_weight, &reason)) {
     *error = "--u_min/--u_max: " + reason;
+    return false;
+  }
+  return true;
+}
+
+// Refuses sizes whose dense matrices cannot fit in this machine's memory, before any work: the
+// solve holds about three (M + N) x N double matrices (the warm start's and policy iteration's QR
+// workspace, Ceres' Jacobian, the whitened rows), M growing by the training region's share.
+bool CheckMemory(int num_points, int num_hidden, double point_share, std::string* error) {
+  const double rows = num_points * (1.0 + point_share) + num_hidden;
+  const double bytes = 3.0 * 8.0 * rows * num_hidden;
+  const double memory = static_cast<double>(sysconf(_SC_PHYS_PAGES)) * sysconf(_SC_PAGE_SIZE);
+  if (memory > 0 && bytes > 0.8 * memory) {
+    std::ostringstream out;
+    out << std::setprecision(3) << "--num_points/--num_hidden: " << num_points << " x "
+        << num_hidden << " needs about " << bytes / 1e9 << " GB, more than this machine's "
+        << memory / 1e9 << " GB";
+    *error = out.str();
     return false;
   }
   return true;
@@ -913,7 +943,9 @@ bool OptionsFromFlags(SolverOptions* options, std::string* error) {
     *error = (reason.rfind("ceres: ", 0) == 0 ? reason : "--" + reason);
     return false;
   }
-  return true;
+  const double share =
+      options->region.type == TrainingRegion::kTrajectories ? options->region.point_share : 0.0;
+  return CheckMemory(options->num_points, options->model.num_hidden, share, error);
 }
 
 
@@ -969,8 +1001,8 @@ bool VerificationFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& 
 bool StartsFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
                      PointMatrix* starts, std::string* error) {
   const int n = static_cast<int>(lower.size());
-  if (FLAGS_mc_trajectories < 0) {
-    *error = "--mc_trajectories: must be non-negative, got " +
+  if (FLAGS_mc_trajectories < 0 || FLAGS_mc_trajectories > kMaxTrajectories) {
+    *error = "--mc_trajectories: must be in [0, " + std::to_string(kMaxTrajectories) + "], got " +
              std::to_string(FLAGS_mc_trajectories);
     return false;
   }

@@ -91,6 +91,16 @@ int Evaluate(const SavedModel& saved) {
     if (states.rows() == 0) break;
     outside += CountOutsideTrainingBox(saved, states);
     policy.EvaluateBatch(states.transpose(), &values, &controls, &gradients);
+    if (!values.allFinite() || !controls.allFinite() || !gradients.allFinite()) {
+      int r = 0;
+      while (std::isfinite(values[r]) && controls.col(r).allFinite() &&
+             gradients.col(r).allFinite()) {
+        ++r;
+      }
+      return fail("--model: V or u is not finite at the state (" +
+                  std::to_string(states(r, 0)) + (n > 1 ? ", ..." : "") + ") of --points, row " +
+                  std::to_string(reader.rows() - states.rows() + r + 1));
+    }
     for (int r = 0; r < states.rows(); ++r) {
       for (int i = 0; i < n; ++i) {
         put(states(r, i));

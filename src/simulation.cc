@@ -7,19 +7,20 @@ namespace xtfc {
 bool SimulationOptions::IsValid(std::string* error) const {
   std::ostringstream out;
   if (!(std::isfinite(horizon) && horizon > 0)) {
-    out << "horizon must be positive, got " << horizon;
+    out << "horizon: must be positive, got " << horizon;
   } else if (!(std::isfinite(output_step) && output_step > 0 && output_step <= horizon)) {
-    out << "output_step must be positive and at most the horizon, got " << output_step;
+    out << "output_step: must be positive and at most the horizon, got " << output_step;
   } else if (horizon / output_step > 1e7) {
-    out << "horizon / output_step is over 1e7 samples per trajectory";
+    out << "output_step: horizon / output_step is over 1e7 samples per trajectory";
   } else if (!(abs_tolerance > 0 && std::isfinite(abs_tolerance))) {
-    out << "ode_abs_tolerance must be positive, got " << abs_tolerance;
-  } else if (!(rel_tolerance > 0 && std::isfinite(rel_tolerance))) {
-    out << "ode_rel_tolerance must be positive, got " << rel_tolerance;
+    out << "ode_abs_tolerance: must be positive, got " << abs_tolerance;
+  } else if (!(rel_tolerance >= 1e-15 && rel_tolerance <= 1)) {
+    // Below double precision no step meets it, and the run ends only at max_steps.
+    out << "ode_rel_tolerance: must be in [1e-15, 1], got " << rel_tolerance;
   } else if (!(convergence_tolerance > 0 && std::isfinite(convergence_tolerance))) {
-    out << "convergence_tolerance must be positive, got " << convergence_tolerance;
+    out << "convergence_tolerance: must be positive, got " << convergence_tolerance;
   } else if (max_steps < 1) {
-    out << "max_steps must be positive, got " << max_steps;
+    out << "max_steps: must be positive, got " << max_steps;
   } else {
     return true;
   }

@@ -261,6 +261,12 @@ TEST_F(DriverTest, BadInputFailsCleanly) {
       {"--fit_tolerance=0", "--fit_tolerance"},
       {"--cost_gap_tolerance=nan", "--cost_gap_tolerance"},
       {"--stall_tolerance=-1", "--stall_tolerance"},
+      {"--mc_trajectories=2147483647", "--mc_trajectories"},
+      {"--num_hidden=1000000000", "--num_points/--num_hidden: 400 x 1000000000 needs about"},
+      {"--num_points=2147483647", "--num_points/--num_hidden"},
+      {"--ode_rel_tolerance=1e-300", "--ode_rel_tolerance: must be in [1e-15, 1]"},
+      {"--domain_lower=-1,-1,", "--domain_lower: empty value"},
+      {"stray", "unexpected argument 'stray'"},
   };
   const fs::path out = dir_ / "never";
   for (const auto& c : cases) {
@@ -401,8 +407,14 @@ TEST_F(DriverTest, EvalRejectsBadInput) {
   std::ofstream(dir_ / "three.csv") << "1,2,3\n";
   std::ofstream(dir_ / "text.csv") << "x1,x2\n0.1,0.2\nfoo,0.3\n";
   std::ofstream(dir_ / "empty.csv") << "x1,x2\n";
+  std::ofstream(dir_ / "half.csv") << "0.1,abc\n0.2,0.3\n";
   const std::string text = Slurp(model);
   std::ofstream(dir_ / "truncated.json") << text.substr(0, text.size() / 3);
+  // Finite numbers whose V overflows.
+  nlohmann::json extreme = nlohmann::json::parse(text);
+  for (auto& b : extreme["beta"]) b = 1e308;
+  std::ofstream(dir_ / "extreme.json") << extreme.dump();
+  std::ofstream(dir_ / "ok.csv") << "5,5\n";
   const struct {
     std::string args, expect;
   } cases[] = {
@@ -411,6 +423,9 @@ TEST_F(DriverTest, EvalRejectsBadInput) {
       {"--model=" + model.string() + " --points=" + (dir_ / "three.csv").string(), "3 columns"},
       {"--model=" + model.string() + " --points=" + (dir_ / "text.csv").string(), "line 3"},
       {"--model=" + model.string() + " --points=" + (dir_ / "empty.csv").string(), "no states"},
+      {"--model=" + model.string() + " --points=" + (dir_ / "half.csv").string(), "line 1 is not"},
+      {"--model=" + (dir_ / "extreme.json").string() + " --points=" + (dir_ / "ok.csv").string(),
+       "V or u is not finite"},
       {"--model=" + (dir_ / "truncated.json").string() + " --points=" + (dir_ / "text.csv").string(),
        "not valid JSON"},
       {"--model=" + (dir_ / "nope.json").string() + " --points=" + (dir_ / "text.csv").string(),
@@ -542,6 +557,14 @@ TEST_F(DriverTest, PendulumClippedRegionRejected) {
   EXPECT_NE(region["note"].get<std::string>().find("the HJB residual on the domain grew"),
             std::string::npos) << region;
   EXPECT_EQ(region["upper"][1], 2.0);
+}
+
+// A seed at the top of uint64 is a seed like any other, recorded exactly.
+TEST_F(DriverTest, LargestSeed) {
+  const Result r = Run(XTFC_DOUBLE_INTEGRATOR, "--seed=18446744073709551615 --mc_trajectories=0 "
+                                               "--output_dir=" + dir_.string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(Summary(dir_)["settings"]["seed"].get<uint64_t>(), 18446744073709551615ull);
 }
 
 // A fit whose weights cancel is said to carry rounding; bounded weights are not.
