@@ -599,6 +599,19 @@ bool ReadStates(const char* flag, const std::string& path, int n, PointMatrix* s
 }
 
 
+std::string VerificationStatistics(const VerificationSummary& f) {
+  std::ostringstream out;
+  out << std::setprecision(3) << "  verified           " << f.verified
+      << " (optimiser error <= " << f.max_j_opt_error << " of J_opt; " << f.optimizer_failures
+      << " failed)\n"
+      << "  |V - J_opt|/J_opt  median " << f.median_value_error << ", max " << f.max_value_error
+      << "\n"
+      << "  (J - J_opt)/J_opt  median " << f.median_learned_gap << ", max " << f.max_learned_gap
+      << " (limited LQR: median " << f.median_lqr_gap << ", max " << f.max_lqr_gap << ")\n"
+      << "  worse than LQR     " << f.learned_worse_than_lqr << " starts\n";
+  return out.str();
+}
+
 std::string VerificationCsv(const VerificationReport& report, int num_states) {
   std::ostringstream out;
   out << std::setprecision(12) << "id";
@@ -653,9 +666,8 @@ bool RestoreProblemFlags(const SavedModel& saved, std::string* error) {
 int CountOutsideTrainingBox(const SavedModel& saved, const PointMatrix& states) {
   int outside = 0;
   for (int r = 0; r < states.rows(); ++r) {
-    const Eigen::VectorXd x = states.row(r).transpose();
-    outside += ((x - saved.training_lower).array() < 0).any() ||
-               ((x - saved.training_upper).array() > 0).any();
+    const auto x = states.row(r).transpose().array();
+    outside += (x < saved.training_lower.array()).any() || (x > saved.training_upper.array()).any();
   }
   return outside;
 }
@@ -1143,14 +1155,7 @@ int Report(const RunRecord& r) {
   if (f.starts > 0) {
     out << "verification against trajectory optimisation, " << f.starts << " starts, "
         << f.seconds << " s\n"
-        << "  verified           " << f.verified << " (optimiser error <= " << f.max_j_opt_error
-        << " of J_opt)\n"
-        << "  |V - J_opt|/J_opt  median " << f.median_value_error << ", max "
-        << f.max_value_error << "\n"
-        << "  (J - J_opt)/J_opt  median " << f.median_learned_gap << ", max "
-        << f.max_learned_gap << " (limited LQR: median " << f.median_lqr_gap << ", max "
-        << f.max_lqr_gap << ")\n"
-        << "  worse than LQR     " << f.learned_worse_than_lqr << " starts\n";
+        << VerificationStatistics(f);
   }
   std::cout << out.str();
   const Verdict verdict = Judge(r);

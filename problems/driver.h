@@ -87,6 +87,8 @@ class StateReader {
 // problem it was trained on.
 bool RestoreProblemFlags(const SavedModel& saved, std::string* error);
 
+// The statistics of a verification, four indented lines for a human summary.
+std::string VerificationStatistics(const VerificationSummary& summary);
 // Per start (verification.csv) and summarised (JSON) outcomes of a verification.
 std::string VerificationCsv(const VerificationReport& report, int num_states);
 std::string VerificationSummaryJson(const VerificationReport& report,

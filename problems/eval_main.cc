@@ -21,8 +21,7 @@
 
 #include "gflags/gflags.h"
 #include "problems/driver.h"
-#include "problems/problem_flags.h"
-#include "problems/registry.h"
+#include "problems/saved_model_tool.h"
 
 DEFINE_string(model, "", "A model saved by a driver's --save_model.");
 DEFINE_string(points, "", "CSV file of states, one per row (header optional).");
@@ -32,18 +31,10 @@ namespace xtfc::driver {
 namespace {
 
 template <typename Problem>
-int Evaluate(const SavedModel& saved) {
+int Evaluate(const Problem& problem, const SavedModel& saved) {
   constexpr int n = Problem::kNumStates;
   constexpr int m = Problem::kNumControls;
-  Problem problem;
   std::string error;
-  if (!BuildProblem(&problem, &error)) return Fail("--model: its problem parameters: " + error);
-  if (saved.model.num_states() != n || saved.num_controls != m) {
-    return Fail("--model: " + saved.problem + " has " + std::to_string(n) + " states and " +
-                std::to_string(m) + " controls, the file " +
-                std::to_string(saved.model.num_states()) + " and " +
-                std::to_string(saved.num_controls));
-  }
   StateReader reader;
   if (!reader.Open("points", FLAGS_points, n, &error)) return Fail(error);
   // --out is written next to its final name and renamed into place once every row is done, so
@@ -139,17 +130,9 @@ int Evaluate(const SavedModel& saved) {
 int Main() {
   if (FLAGS_model.empty()) return Fail("--model: required");
   if (FLAGS_points.empty()) return Fail("--points: required");
-  SavedModel saved;
-  std::string error;
-  if (!LoadModel(FLAGS_model, &saved, &error)) return Fail("--model: " + error);
-  if (!RestoreProblemFlags(saved, &error)) return Fail(error);
-  int code = kBadInput;
-  if (!VisitProblem(saved.problem, [&](auto problem) {
-        code = Evaluate<decltype(problem)>(saved);
-      })) {
-    return Fail("--model: unknown problem '" + saved.problem + "'");
-  }
-  return code;
+  return RunOnSavedModel(FLAGS_model, [](const auto& problem, const SavedModel& saved) {
+    return Evaluate(problem, saved);
+  });
 }
 
 }  // namespace

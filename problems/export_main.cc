@@ -12,8 +12,7 @@
 
 #include "gflags/gflags.h"
 #include "problems/driver.h"
-#include "problems/problem_flags.h"
-#include "problems/registry.h"
+#include "problems/saved_model_tool.h"
 #include "xtfc/c_export.h"
 
 DEFINE_string(model, "", "A model saved by a driver's --save_model.");
@@ -28,14 +27,10 @@ namespace xtfc::driver {
 namespace {
 
 template <typename Problem>
-int ExportModel(const SavedModel& saved, const CExportOptions& options) {
-  Problem problem;
+int ExportModel(const Problem& problem, const SavedModel& saved, CExportOptions options) {
   std::string error;
-  if (!BuildProblem(&problem, &error)) return Fail("--model: its problem parameters: " + error);
-  if (saved.model.num_states() != Problem::kNumStates ||
-      saved.num_controls != Problem::kNumControls) {
-    return Fail("--model: the file's states and controls are not " + saved.problem + "'s");
-  }
+  options.description = "problem " + saved.problem + ", " +
+                        std::to_string(Problem::kNumStates) + " states";
   CExport code;
   if (!ExportC(problem, saved.model, saved.training_lower, saved.training_upper, options, &code,
                &error)) {
@@ -72,18 +67,9 @@ int Main() {
   }
   std::string error;
   if (!options.IsValid(&error)) return Fail("--" + error);
-  SavedModel saved;
-  if (!LoadModel(FLAGS_model, &saved, &error)) return Fail("--model: " + error);
-  options.description = "problem " + saved.problem + ", " +
-                        std::to_string(saved.model.num_states()) + " states";
-  if (!RestoreProblemFlags(saved, &error)) return Fail(error);
-  int code = kBadInput;
-  if (!VisitProblem(saved.problem, [&](auto problem) {
-        code = ExportModel<decltype(problem)>(saved, options);
-      })) {
-    return Fail("--model: unknown problem '" + saved.problem + "'");
-  }
-  return code;
+  return RunOnSavedModel(FLAGS_model, [&](const auto& problem, const SavedModel& saved) {
+    return ExportModel(problem, saved, options);
+  });
 }
 
 }  // namespace

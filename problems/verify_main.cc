@@ -17,8 +17,7 @@
 
 #include "gflags/gflags.h"
 #include "problems/driver.h"
-#include "problems/problem_flags.h"
-#include "problems/registry.h"
+#include "problems/saved_model_tool.h"
 
 DEFINE_string(model, "", "A model saved by a driver's --save_model.");
 DEFINE_string(starts, "", "CSV file of starts, one per row (header optional); default: "
@@ -35,18 +34,9 @@ namespace xtfc::driver {
 namespace {
 
 template <typename Problem>
-int VerifyModel(const SavedModel& saved) {
+int VerifyModel(const Problem& problem, const SavedModel& saved) {
   constexpr int n = Problem::kNumStates;
-  constexpr int m = Problem::kNumControls;
-  Problem problem;
   std::string error;
-  if (!BuildProblem(&problem, &error)) return Fail("--model: its problem parameters: " + error);
-  if (saved.model.num_states() != n || saved.num_controls != m) {
-    return Fail("--model: " + saved.problem + " has " + std::to_string(n) + " states and " +
-                std::to_string(m) + " controls, the file " +
-                std::to_string(saved.model.num_states()) + " and " +
-                std::to_string(saved.num_controls));
-  }
   PointMatrix starts;
   if (!FLAGS_starts.empty()) {
     std::vector<std::string> names;
@@ -75,14 +65,7 @@ int VerifyModel(const SavedModel& saved) {
   const VerificationSummary& f = report.summary;
   std::cout << std::setprecision(3) << "xtfc_verify " << saved.problem << ": " << f.starts
             << " starts, " << f.seconds << " s\n"
-            << "  verified           " << f.verified << " (optimiser error <= "
-            << f.max_j_opt_error << " of J_opt; " << f.optimizer_failures << " failed)\n"
-            << "  |V - J_opt|/J_opt  median " << f.median_value_error << ", max "
-            << f.max_value_error << "\n"
-            << "  (J - J_opt)/J_opt  median " << f.median_learned_gap << ", max "
-            << f.max_learned_gap << " (limited LQR: median " << f.median_lqr_gap << ", max "
-            << f.max_lqr_gap << ")\n"
-            << "  worse than LQR     " << f.learned_worse_than_lqr << " starts\n";
+            << VerificationStatistics(f);
   if (!FLAGS_output_dir.empty()) {
     const std::string dir = FLAGS_output_dir + "/";
     if (!WriteFilesAtomically(
@@ -118,18 +101,9 @@ int VerifyModel(const SavedModel& saved) {
 }
 
 int Main() {
-  if (FLAGS_model.empty()) return Fail("--model: required");
-  SavedModel saved;
-  std::string error;
-  if (!LoadModel(FLAGS_model, &saved, &error)) return Fail("--model: " + error);
-  if (!RestoreProblemFlags(saved, &error)) return Fail(error);
-  int code = kBadInput;
-  if (!VisitProblem(saved.problem, [&](auto problem) {
-        code = VerifyModel<decltype(problem)>(saved);
-      })) {
-    return Fail("--model: unknown problem '" + saved.problem + "'");
-  }
-  return code;
+  return RunOnSavedModel(FLAGS_model, [](const auto& problem, const SavedModel& saved) {
+    return VerifyModel(problem, saved);
+  });
 }
 
 }  // namespace

@@ -7,6 +7,17 @@
 namespace xtfc {
 namespace {
 
+// The pendulum driver's sizes and scales (problem_flags.cc).
+SolverOptions PendulumDriverOptions() {
+  SolverOptions options;
+  options.model.num_hidden = 200;
+  options.num_points = 2000;
+  options.model.weight_scale = 1;
+  options.model.bias_scale = 1;
+  options.policy_iterations = 0;
+  return options;
+}
+
 // Problem 2's optimal trajectories stay in [-1, 1]^2 (V* = x1^2 / 2 + x2^2 decreases along
 // them, and its level sets inside the box are ellipses inside it... up to the corners): the
 // region stays the domain and one solve is made.
@@ -34,12 +45,7 @@ TEST(TrainingRegion, NothingAddedWhereTrajectoriesStayInside) {
 TEST(TrainingRegion, GrowsAlongTrajectoriesThatLeave) {
   Pendulum problem;
   problem.control_limits.type = ControlLimitType::kTanh;
-  SolverOptions options;
-  options.model.num_hidden = 200;
-  options.num_points = 2000;
-  options.model.weight_scale = 1;
-  options.model.bias_scale = 1;
-  options.policy_iterations = 0;
+  SolverOptions options = PendulumDriverOptions();
   ValueModel model;
   SolverSummary summary;
   ASSERT_TRUE(Solve(problem, options, &model, &summary)) << summary.message;
@@ -72,12 +78,7 @@ TEST(TrainingRegion, GrowsAlongTrajectoriesThatLeave) {
 // kept.
 TEST(TrainingRegion, RejectedWhereTheGrownFitFails) {
   Pendulum problem;  // clipped
-  SolverOptions options;
-  options.model.num_hidden = 200;
-  options.num_points = 2000;
-  options.model.weight_scale = 1;
-  options.model.bias_scale = 1;
-  options.policy_iterations = 0;
+  SolverOptions options = PendulumDriverOptions();
   ValueModel grown_model, domain_model;
   SolverSummary grown, domain;
   ASSERT_TRUE(Solve(problem, options, &grown_model, &grown)) << grown.message;

@@ -64,6 +64,28 @@ struct Trajectory {
 // A controller maps x (n values) to u (m values).
 using Controller = std::function<void(const double* x, double* u)>;
 
+namespace internal {
+// The rate of the state (n values) and of the running cost r(x) + g(u) (value n) under the
+// closed loop x' = A(x) + B(x) c(x): what both simulators integrate.
+template <typename Problem, typename Control>
+void ClosedLoopWithCost(const Problem& problem, const ControlLaw<Problem::kNumControls>& law,
+                        const Control& controller, const double* s, double* dsdt) {
+  constexpr int n = Problem::kNumStates;
+  constexpr int m = Problem::kNumControls;
+  double u[m];
+  double a[n];
+  double b[n * m];
+  controller(s, u);
+  problem.Drift(s, a);
+  problem.InputMatrix(s, b);
+  for (int i = 0; i < n; ++i) {
+    dsdt[i] = a[i];
+    for (int k = 0; k < m; ++k) dsdt[i] += b[i * m + k] * u[k];
+  }
+  dsdt[n] = problem.StateCost(s) + law.Cost(u);
+}
+}  // namespace internal
+
 template <typename Problem>
 Trajectory Simulate(const Problem& problem, const Controller& controller, const double* x0,
                     const SimulationOptions& options) {
@@ -74,17 +96,7 @@ Trajectory Simulate(const Problem& problem, const Controller& controller, const 
   const ControlLaw<m> law = MakeControlLaw(problem);
 
   auto dynamics = [&](const State& s, State& dsdt, double /*t*/) {
-    double u[m];
-    double a[n];
-    double b[n * m];
-    controller(s.data(), u);
-    problem.Drift(s.data(), a);
-    problem.InputMatrix(s.data(), b);
-    for (int i = 0; i < n; ++i) {
-      dsdt[i] = a[i];
-      for (int k = 0; k < m; ++k) dsdt[i] += b[i * m + k] * u[k];
-    }
-    dsdt[n] = problem.StateCost(s.data()) + law.Cost(u);
+    internal::ClosedLoopWithCost(problem, law, controller, s.data(), dsdt.data());
   };
 
   Trajectory trajectory;
@@ -141,17 +153,7 @@ Trajectory SimulateOnMesh(const Problem& problem, const Control& controller, con
   using State = std::array<double, n + 1>;
   const ControlLaw<m> law = MakeControlLaw(problem);
   auto dynamics = [&](const State& s, State& dsdt, double /*t*/) {
-    double u[m];
-    double a[n];
-    double b[n * m];
-    controller(s.data(), u);
-    problem.Drift(s.data(), a);
-    problem.InputMatrix(s.data(), b);
-    for (int i = 0; i < n; ++i) {
-      dsdt[i] = a[i];
-      for (int k = 0; k < m; ++k) dsdt[i] += b[i * m + k] * u[k];
-    }
-    dsdt[n] = problem.StateCost(s.data()) + law.Cost(u);
+    internal::ClosedLoopWithCost(problem, law, controller, s.data(), dsdt.data());
   };
   Trajectory trajectory;
   State s{};
