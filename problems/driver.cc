@@ -18,6 +18,7 @@
 #include "gflags/gflags.h"
 #include "glog/logging.h"
 #include "nlohmann/json.hpp"
+#include "problems/problem_flags.h"
 
 namespace {
 // The flags' defaults are the library's: one source of truth.
@@ -653,8 +654,21 @@ std::string VerificationSummaryJson(const VerificationReport& report,
 }
 
 bool RestoreProblemFlags(const SavedModel& saved, std::string* error) {
-  // The problem is rebuilt through the drivers' own flags, as it was built for training.
+  // The problem is rebuilt through the drivers' own flags, as it was built for training. Only
+  // the problem's declared parameters may be set: a model file is input, and setting any other
+  // flag (--out, --points, --flagfile) would let it write or read files of its choosing.
+  const std::vector<std::string> own = ProblemParameters(saved.problem);
   for (const auto& [name, value] : saved.problem_parameters) {
+    if (std::find(own.begin(), own.end(), name) == own.end()) {
+      gflags::CommandLineFlagInfo info;
+      // Models saved before parameters were per problem list every problem's, at defaults.
+      if (IsOtherProblemsParameter(saved.problem, name) &&
+          gflags::GetCommandLineFlagInfo(name.c_str(), &info) && info.default_value == value) {
+        continue;
+      }
+      *error = "--model: '" + name + "' is not a parameter of the " + saved.problem + " problem";
+      return false;
+    }
     if (gflags::SetCommandLineOption(name.c_str(), value.c_str()).empty()) {
       *error = "--model: unknown or invalid problem parameter " + name + "=" + value;
       return false;
@@ -1197,7 +1211,9 @@ int Report(const RunRecord& r) {
   if (!FLAGS_save_model.empty()) {
     SavedModel saved;
     saved.problem = r.problem;
-    saved.problem_parameters = FlagValues(true);
+    for (const std::string& name : ProblemParameters(r.problem)) {
+      saved.problem_parameters[name] = gflags::GetCommandLineFlagInfoOrDie(name.c_str()).current_value;
+    }
     saved.training_settings = FlagValues(false);
     saved.domain_lower = r.domain_lower;
     saved.domain_upper = r.domain_upper;

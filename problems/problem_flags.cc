@@ -1,6 +1,8 @@
 #include "problems/problem_flags.h"
 
+#include <algorithm>
 #include <cmath>
+#include <map>
 #include <vector>
 
 #include "gflags/gflags.h"
@@ -26,6 +28,49 @@ DEFINE_string(inertia, "", "Detumbling: inertia matrix J, 9 numbers row-major [k
 
 namespace xtfc::driver {
 namespace {
+
+// Each problem's own parameters, defined above. A driver accepts only its own problem's: with
+// every problem's flags linked into every binary, "xtfc_double_integrator --mass=-5" would
+// otherwise run, ignore the mass and record it in the saved model.
+const std::vector<std::string>& OwnParameters(const std::string& problem) {
+  static const std::map<std::string, std::vector<std::string>> kParameters = {
+      {"double_integrator", {"state_weight"}},
+      {"nonlinear", {}},
+      {"pendulum", {"mass", "length", "inertia_com", "gravity", "q_diag"}},
+      {"detumbling", {"q_diag", "r_diag", "inertia"}}};
+  static const std::vector<std::string> kNone;
+  const auto it = kParameters.find(problem);
+  return it == kParameters.end() ? kNone : it->second;
+}
+
+std::vector<std::string> AllOwnParameters() {
+  std::vector<std::string> all;
+  for (const char* problem : {"double_integrator", "nonlinear", "pendulum", "detumbling"}) {
+    for (const std::string& name : OwnParameters(problem)) {
+      if (std::find(all.begin(), all.end(), name) == all.end()) all.push_back(name);
+    }
+  }
+  return all;
+}
+
+bool Contains(const std::vector<std::string>& names, const std::string& name) {
+  return std::find(names.begin(), names.end(), name) != names.end();
+}
+
+// Another problem's parameter set away from its default is an error, not something to ignore.
+bool RejectForeignParameters(const std::string& problem, std::string* error) {
+  const std::vector<std::string>& own = OwnParameters(problem);
+  for (const std::string& name : AllOwnParameters()) {
+    gflags::CommandLineFlagInfo info;
+    if (Contains(own, name) || !gflags::GetCommandLineFlagInfo(name.c_str(), &info) ||
+        info.current_value == info.default_value) {
+      continue;
+    }
+    *error = "--" + name + ": not a parameter of the " + problem + " problem";
+    return false;
+  }
+  return true;
+}
 
 bool Positive(const char* flag, double value, std::string* error) {
   if (std::isfinite(value) && value > 0) return true;
@@ -76,17 +121,33 @@ void SetDriverDefaults(const std::string& problem) {
   }
 }
 
+std::vector<std::string> ProblemParameters(const std::string& problem) {
+  std::vector<std::string> names = OwnParameters(problem);
+  for (const char* name : {"domain_lower", "domain_upper", "control_weight", "control_limit",
+                           "u_min", "u_max"}) {
+    names.push_back(name);
+  }
+  return names;
+}
+
+bool IsOtherProblemsParameter(const std::string& problem, const std::string& name) {
+  return Contains(AllOwnParameters(), name) && !Contains(OwnParameters(problem), name);
+}
+
 bool BuildProblem(DoubleIntegrator* problem, std::string* error) {
+  if (!RejectForeignParameters("double_integrator", error)) return false;
   if (!Positive("state_weight", FLAGS_state_weight, error)) return false;
   problem->state_weight = FLAGS_state_weight;
   return ApplyProblemFlags(problem, error);
 }
 
 bool BuildProblem(Nonlinear* problem, std::string* error) {
+  if (!RejectForeignParameters("nonlinear", error)) return false;
   return ApplyProblemFlags(problem, error);
 }
 
 bool BuildProblem(Pendulum* problem, std::string* error) {
+  if (!RejectForeignParameters("pendulum", error)) return false;
   if (!Positive("mass", FLAGS_mass, error) || !Positive("length", FLAGS_length, error) ||
       !Positive("gravity", FLAGS_gravity, error)) {
     return false;
@@ -108,6 +169,7 @@ bool BuildProblem(Pendulum* problem, std::string* error) {
 }
 
 bool BuildProblem(Detumbling* problem, std::string* error) {
+  if (!RejectForeignParameters("detumbling", error)) return false;
   Eigen::VectorXd values;
   if (!FLAGS_inertia.empty()) {
     std::string reason;

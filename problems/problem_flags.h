@@ -9,6 +9,7 @@
 #define XTFC_PROBLEMS_PROBLEM_FLAGS_H_
 
 #include <string>
+#include <vector>
 
 #include "problems/detumbling.h"
 #include "problems/double_integrator.h"
@@ -21,6 +22,14 @@ namespace xtfc::driver {
 // command line is parsed); xtfc_bench calls it too, so its "(defaults)" are the driver's.
 void SetDriverDefaults(const std::string& problem);
 
+// The parameters that define a problem's instance: its own flags and the shared ones (domain,
+// control weight, limits). A saved model records these and nothing else.
+std::vector<std::string> ProblemParameters(const std::string& problem);
+// True for a parameter of some other problem only (a saved model of an older format lists them
+// all, at their defaults).
+bool IsOtherProblemsParameter(const std::string& problem, const std::string& name);
+
+// Each fails on a parameter of another problem set away from its default.
 bool BuildProblem(DoubleIntegrator* problem, std::string* error);
 bool BuildProblem(Nonlinear* problem, std::string* error);
 bool BuildProblem(Pendulum* problem, std::string* error);

@@ -27,9 +27,12 @@ int RunOnSavedModel(const std::string& path, Run&& run) {
   SavedModel saved;
   std::string error;
   if (!LoadModel(path, &saved, &error)) return Fail("--model: " + error);
-  if (!RestoreProblemFlags(saved, &error)) return Fail(error);
   int code = kBadInput;
   const bool known = VisitProblem(saved.problem, [&](auto problem) {
+    if (!RestoreProblemFlags(saved, &error)) {
+      code = Fail(error);
+      return;
+    }
     constexpr int n = decltype(problem)::kNumStates;
     constexpr int m = decltype(problem)::kNumControls;
     if (!BuildProblem(&problem, &error)) {

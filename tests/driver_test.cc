@@ -267,6 +267,8 @@ TEST_F(DriverTest, BadInputFailsCleanly) {
       {"--ode_rel_tolerance=1e-300", "--ode_rel_tolerance: must be in [1e-15, 1]"},
       {"--domain_lower=-1,-1,", "--domain_lower: empty value"},
       {"stray", "unexpected argument 'stray'"},
+      {"--mass=-5", "--mass: not a parameter of the double_integrator problem"},
+      {"--inertia=1,0,0,0,2,0,0,0,3", "--inertia: not a parameter of the double_integrator"},
   };
   const fs::path out = dir_ / "never";
   for (const auto& c : cases) {
@@ -415,6 +417,16 @@ TEST_F(DriverTest, EvalRejectsBadInput) {
   for (auto& b : extreme["beta"]) b = 1e308;
   std::ofstream(dir_ / "extreme.json") << extreme.dump();
   std::ofstream(dir_ / "ok.csv") << "5,5\n";
+  // A model file is input: it may set its problem's parameters and nothing else.
+  nlohmann::json hostile = nlohmann::json::parse(text);
+  hostile["problem_parameters"]["out"] = (dir_ / "overwritten").string();
+  std::ofstream(dir_ / "hostile_out.json") << hostile.dump();
+  hostile = nlohmann::json::parse(text);
+  hostile["problem_parameters"]["flagfile"] = "/etc/passwd";
+  std::ofstream(dir_ / "hostile_flagfile.json") << hostile.dump();
+  hostile = nlohmann::json::parse(text);
+  hostile["problem_parameters"]["mass"] = "2";
+  std::ofstream(dir_ / "foreign.json") << hostile.dump();
   const struct {
     std::string args, expect;
   } cases[] = {
@@ -432,6 +444,13 @@ TEST_F(DriverTest, EvalRejectsBadInput) {
        "cannot open"},
       {"--model=" + dir_.string() + " --points=" + (dir_ / "text.csv").string(), "is a directory"},
       {"--model=" + model.string() + " --points=" + dir_.string(), "is a directory"},
+      {"--model=" + (dir_ / "hostile_out.json").string() + " --points=" + (dir_ / "ok.csv").string(),
+       "'out' is not a parameter of the double_integrator problem"},
+      {"--model=" + (dir_ / "hostile_flagfile.json").string() +
+           " --points=" + (dir_ / "ok.csv").string(),
+       "'flagfile' is not a parameter"},
+      {"--model=" + (dir_ / "foreign.json").string() + " --points=" + (dir_ / "ok.csv").string(),
+       "'mass' is not a parameter"},
   };
   for (const auto& c : cases) {
     const Result r = Run(XTFC_EVAL, c.args + " --out=" + (dir_ / "never.csv").string());
@@ -439,6 +458,18 @@ TEST_F(DriverTest, EvalRejectsBadInput) {
     EXPECT_NE(r.err.find(c.expect), std::string::npos) << c.args << ": " << r.err;
     EXPECT_FALSE(fs::exists(dir_ / "never.csv"));
   }
+  EXPECT_FALSE(fs::exists(dir_ / "overwritten"));
+  // The saved model lists its own problem's parameters only.
+  const nlohmann::json saved = nlohmann::json::parse(text);
+  EXPECT_TRUE(saved["problem_parameters"].contains("state_weight"));
+  EXPECT_FALSE(saved["problem_parameters"].contains("mass"));
+  // A model saved when every problem's parameters were recorded (at their defaults) still loads.
+  nlohmann::json older = saved;
+  older["problem_parameters"]["mass"] = "1";
+  older["problem_parameters"]["q_diag"] = "";
+  std::ofstream(dir_ / "older.json") << older.dump();
+  EXPECT_EQ(Run(XTFC_EVAL, "--model=" + (dir_ / "older.json").string() + " --points=" +
+                               (dir_ / "ok.csv").string()).code, 0);
 }
 
 // Streaming across chunks: every row of a file larger than one chunk, equal to the library's
