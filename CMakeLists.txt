@@ -31,6 +31,7 @@ add_library(xtfc
   src/sampling.cc
   src/simulation.cc
   src/solver.cc
+  src/rollout_costs.cc
   src/training_region.cc
   src/trajectory_optimization.cc
   src/verification.cc

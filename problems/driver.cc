@@ -123,6 +123,18 @@ DEFINE_int32(region_starts, kDefaults.region.starts,
              "and 16 per state).");
 DEFINE_double(region_point_share, kDefaults.region.point_share,
               "Collocation points added around those states, as a share of --num_points.");
+// Step 3, the rollout fit.
+DEFINE_int32(rollout_starts, kDefaults.rollouts.starts,
+             "Closed-loop starts spread over the domain whose realised cost-to-go V is also "
+             "fitted to, next to the HJB (0: off).");
+DEFINE_int32(rollout_rounds, kDefaults.rollouts.rounds,
+             "Rollout fits in all; each is kept only if V and its closed loop agree better.");
+DEFINE_double(rollout_weight, kDefaults.rollouts.weight,
+              "Weight of the rollout values' relative errors against the HJB residual.");
+DEFINE_int32(rollout_intervals, kDefaults.rollouts.intervals,
+             "RK4 intervals of each rollout over 20 LQR time constants (each cut in two).");
+DEFINE_int32(rollout_threads, kDefaults.rollouts.num_threads,
+             "Threads for the rollouts (results do not depend on it).");
 // Verification against trajectory optimisation.
 DEFINE_int32(verify_starts, 0, "Starts spread over the domain, corners first, at which V and the "
                                "closed loop are checked against trajectory optimisation (0: off).");
@@ -369,6 +381,19 @@ nlohmann::json RegionJson(const RunRecord& r) {
           {"note", s.region_note}};
 }
 
+nlohmann::json RolloutJson(const SolverSummary& s) {
+  return {{"fits", s.rollout_fits},
+          {"points", s.rollout_points},
+          {"runs", s.rollout_trajectories},
+          {"unsettled", s.rollout_unsettled},
+          {"initial_median_gap", s.rollout_initial_median_gap},
+          {"initial_max_gap", s.rollout_initial_max_gap},
+          {"median_gap", s.rollout_median_gap},
+          {"max_gap", s.rollout_max_gap},
+          {"seconds", s.rollout_seconds},
+          {"note", s.rollout_note}};
+}
+
 
 std::string SummaryJson(const RunRecord& r) {
   const SolverSummary& s = r.summary;
@@ -432,6 +457,7 @@ std::string SummaryJson(const RunRecord& r) {
                     {"message", st.message}};
   j["closed_loop"] = ClosedLoopJson(r);
   j["training_region"] = RegionJson(r);
+  j["rollouts"] = RolloutJson(r.summary);
   j["sublevel_set"] = {{"level", NumberOrNull(true, r.sublevel.level)},
                        {"domain_points", r.sublevel.domain_points},
                        {"domain_fraction", r.sublevel.domain_fraction},
@@ -886,6 +912,11 @@ bool OptionsFromFlags(SolverOptions* options, std::string* error) {
   options->region.rounds = FLAGS_region_rounds;
   options->region.starts = FLAGS_region_starts;
   options->region.point_share = FLAGS_region_point_share;
+  options->rollouts.starts = FLAGS_rollout_starts;
+  options->rollouts.rounds = FLAGS_rollout_rounds;
+  options->rollouts.weight = FLAGS_rollout_weight;
+  options->rollouts.intervals = FLAGS_rollout_intervals;
+  options->rollouts.num_threads = FLAGS_rollout_threads;
   if (!StringToJacobianType(FLAGS_jacobian, &options->jacobian)) {
     *error = BadChoice("jacobian", FLAGS_jacobian, "structured, autodiff");
     return false;
@@ -1158,6 +1189,15 @@ int Report(const RunRecord& r) {
         << s.region_states_outside << " states outside the box, " << s.region_diverged
         << " diverged, median |J - V|/V " << s.region_median_gap << "\n";
     if (!s.region_note.empty()) out << "  note               " << s.region_note << "\n";
+  }
+  if (o.rollouts.starts > 0) {
+    out << "rollout fit          " << s.rollout_fits << " fit(s) kept, " << s.rollout_points
+        << " values from " << s.rollout_trajectories << " runs (" << s.rollout_unsettled
+        << " unsettled), " << s.rollout_seconds << " s simulating\n"
+        << "  |J - V(x0)|/J      median " << s.rollout_initial_median_gap << " -> "
+        << s.rollout_median_gap << ", max " << s.rollout_initial_max_gap << " -> "
+        << s.rollout_max_gap << "\n";
+    if (!s.rollout_note.empty()) out << "  note               " << s.rollout_note << "\n";
   }
   out << "sublevel set         V <= " << r.sublevel.level << " inside the domain: "
       << 100 * r.sublevel.domain_fraction << "% of it";

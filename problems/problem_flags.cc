@@ -106,6 +106,10 @@ void SetDriverDefaults(const std::string& problem) {
     // Undamped policy-iteration steps from the LQR start land far from the answer here (most of
     // the domain saturates, so the LQR value is a poor start); the trust region's LM is safer.
     SetDefault("policy_iterations", "0");
+    // Under either limit the fit cannot reach zero and, unbounded, its weights grow until they
+    // cancel (max |beta| 1.6e13, V rounding 0.016); this lambda bounds them at ~1e10 and, with
+    // the rollout fit, gave the best verified V (README, "Accuracy where no closed form exists").
+    SetDefault("regularization", "1e-28");
   } else if (problem == "detumbling") {
     // Body rates decay with time constant ~J / k ~ 20 s: 200 s brings |x| from 1.7 below 1e-3.
     SetDefault("horizon", "200");

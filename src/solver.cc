@@ -86,6 +86,7 @@ bool CheckTolerance(const char* name, double value, std::string* error) {
 bool SolverOptions::IsValid(std::string* error) const {
   if (!model.IsValid(error)) return false;
   if (!region.IsValid(error)) return false;
+  if (!rollouts.IsValid(error)) return false;
   if (num_points <= 0) {
     *error = "num_points must be positive, got " + std::to_string(num_points);
     return false;

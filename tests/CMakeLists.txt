@@ -25,6 +25,7 @@ xtfc_test(trajectory_optimization_test)
 xtfc_test(verification_test)
 xtfc_test(training_region_test)
 xtfc_test(policy_test)
+xtfc_test(rollout_test)
 # The exported C is compiled by the C compiler a user would use.
 find_program(XTFC_C_COMPILER NAMES cc gcc REQUIRED)
 xtfc_test(c_export_test)

@@ -267,6 +267,10 @@ TEST_F(DriverTest, BadInputFailsCleanly) {
       {"--ode_rel_tolerance=1e-300", "--ode_rel_tolerance: must be in [1e-15, 1]"},
       {"--domain_lower=-1,-1,", "--domain_lower: empty value"},
       {"stray", "unexpected argument 'stray'"},
+      {"--rollout_starts=-1", "--rollout_starts"},
+      {"--rollout_weight=0", "--rollout_weight"},
+      {"--rollout_rounds=11", "--rollout_rounds"},
+      {"--rollout_threads=0", "--rollout_threads"},
       {"--mass=-5", "--mass: not a parameter of the double_integrator problem"},
       {"--inertia=1,0,0,0,2,0,0,0,3", "--inertia: not a parameter of the double_integrator"},
   };
@@ -580,8 +584,9 @@ TEST_F(DriverTest, HonestVerdicts) {
 // At the driver's seeds the clipped pendulum's grown region improves the boundary's closed loop
 // but wrecks the fit on the domain: rejected, and the summary says why.
 TEST_F(DriverTest, PendulumClippedRegionRejected) {
-  const Result r = Run(XTFC_PENDULUM, "--control_limit=clip --mc_trajectories=0 --output_dir=" +
-                                          dir_.string());
+  // The fit the rule was measured on: unbounded weights, no rollout fit.
+  const Result r = Run(XTFC_PENDULUM, "--control_limit=clip --regularization=0 --rollout_starts=0 "
+                                      "--mc_trajectories=0 --output_dir=" + dir_.string());
   EXPECT_EQ(r.code, 5) << r.err;  // its closed loop from --x0 is poor, region or not
   const nlohmann::json region = Summary(dir_)["training_region"];
   EXPECT_EQ(region["rounds"], 1);
@@ -600,11 +605,12 @@ TEST_F(DriverTest, LargestSeed) {
 
 // A fit whose weights cancel is said to carry rounding; bounded weights are not.
 TEST_F(DriverTest, RoundingWarning) {
-  Result r = Run(XTFC_NONLINEAR, "--u_max=0.5 --mc_trajectories=0 --output_dir=" +
-                                     (dir_ / "a").string());
+  Result r = Run(XTFC_NONLINEAR, "--u_max=0.5 --rollout_starts=0 --mc_trajectories=0 "
+                                 "--output_dir=" + (dir_ / "a").string());
   EXPECT_NE(r.err.find("warning: V carries rounding near"), std::string::npos) << r.err;
   EXPECT_GT(Summary(dir_ / "a")["validation"]["max_value_rounding"].get<double>(), 1e-6);
-  r = Run(XTFC_NONLINEAR, "--u_max=0.5 --mc_trajectories=0 --regularization=1e-24");
+  r = Run(XTFC_NONLINEAR, "--u_max=0.5 --rollout_starts=0 --mc_trajectories=0 "
+                          "--regularization=1e-24");
   EXPECT_EQ(r.err.find("warning: V carries rounding"), std::string::npos) << r.err;
   r = Run(XTFC_NONLINEAR, "--mc_trajectories=0");
   EXPECT_EQ(r.err.find("warning: V carries rounding"), std::string::npos) << r.err;

@@ -37,6 +37,7 @@ SolverOptions Machinery() {
   SolverOptions options;
   options.model.origin_constraint = OriginConstraint::kValueAndGradient;
   options.region.type = TrainingRegion::kDomain;
+  options.rollouts.starts = 0;
   return options;
 }
 

@@ -7,9 +7,11 @@
 namespace xtfc {
 namespace {
 
-// The pendulum driver's sizes and scales (problem_flags.cc).
+// The pendulum driver's sizes and scales (problem_flags.cc), without its lambda and the rollout
+// fit: these tests pin the region's rule on the fits it was measured on.
 SolverOptions PendulumDriverOptions() {
   SolverOptions options;
+  options.rollouts.starts = 0;
   options.model.num_hidden = 200;
   options.num_points = 2000;
   options.model.weight_scale = 1;

@@ -38,6 +38,7 @@
 #include "xtfc/hjb_residual.h"
 #include "xtfc/lqr.h"
 #include "xtfc/problem.h"
+#include "xtfc/rollout_costs.h"
 #include "xtfc/sampling.h"
 #include "xtfc/training_region.h"
 #include "xtfc/validation.h"
@@ -108,6 +109,8 @@ struct SolverOptions {
 
   // Where the HJB is enforced (training_region.h).
   TrainingRegionOptions region;
+  // Step 3: V fitted to its own closed loop's realised costs next to the HJB (rollout_costs.h).
+  RolloutOptions rollouts;
 
   bool IsValid(std::string* error) const;
 };
@@ -162,6 +165,18 @@ struct SolverSummary {
   double region_max_gap = 0;
   double region_seconds = 0;  // closed-loop simulation for the region (the solves not included)
   std::string region_note;    // why the region stayed smaller than the closed loop's reach
+
+  // Step 3, the rollout fit (SolverOptions::rollouts); gaps are |J - V(x0)| / J over the runs.
+  int rollout_fits = 0;          // fits kept
+  int rollout_points = 0;        // value data of the last fit kept
+  int rollout_trajectories = 0;
+  int rollout_unsettled = 0;     // of the final model's runs
+  double rollout_initial_median_gap = 0;  // before the first fit
+  double rollout_initial_max_gap = 0;
+  double rollout_median_gap = 0;  // the final model's
+  double rollout_max_gap = 0;
+  double rollout_seconds = 0;    // simulation only (the fits count as refinement)
+  std::string rollout_note;      // why a fit was not kept
 
   // A few lines: the steps' times and costs and Ceres' termination.
   std::string BriefReport() const;
@@ -414,13 +429,66 @@ bool ComputeWhitening(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
                                            nullptr, whitening);
 }
 
+namespace internal {
+
+// Rows D p - d of a linear least-squares block over one parameter block of D.cols() values.
+class LinearResiduals final : public ceres::CostFunction {
+ public:
+  LinearResiduals(Eigen::MatrixXd d, Eigen::VectorXd target)
+      : d_(std::move(d)), target_(std::move(target)) {
+    set_num_residuals(static_cast<int>(d_.rows()));
+    mutable_parameter_block_sizes()->push_back(static_cast<int>(d_.cols()));
+  }
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    const Eigen::Map<const Eigen::VectorXd> p(parameters[0], d_.cols());
+    Eigen::Map<Eigen::VectorXd>(residuals, d_.rows()) = d_ * p - target_;
+    if (jacobians != nullptr && jacobians[0] != nullptr) {
+      Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+          jacobians[0], d_.rows(), d_.cols()) = d_;
+    }
+    return true;
+  }
+
+ private:
+  Eigen::MatrixXd d_;
+  Eigen::VectorXd target_;
+};
+
+// The rollout data's residuals weight * rms(r) * (V(x_k) - J_k) / J_k / sqrt(K), as rows
+// D beta - d (V is affine in beta).
+template <int n, int m>
+void ValueDataRows(const CollocationSet<n, m>& set, const ValueModel& model,
+                   const RolloutCosts& data, double weight, Eigen::MatrixXd* d,
+                   Eigen::VectorXd* target) {
+  const int count = static_cast<int>(data.costs.size());
+  double mean_r2 = 0;
+  for (int i = 0; i < set.num_points(); ++i) mean_r2 += set.state_cost(i) * set.state_cost(i);
+  const double scale = weight * std::sqrt(mean_r2 / std::max(1, set.num_points())) /
+                       std::sqrt(static_cast<double>(std::max(1, count)));
+  d->resize(count, model.num_hidden());
+  target->resize(count);
+  Eigen::VectorXd phi(model.num_hidden());
+  for (int k = 0; k < count; ++k) {
+    const double* x = data.points.row(k).data();
+    model.Features(x, phi.data());
+    const Eigen::Map<const Eigen::Matrix<double, n, 1>> xv(x);
+    const double row_scale = scale / data.costs[k];
+    d->row(k) = row_scale * phi.transpose();
+    (*target)[k] = row_scale * (data.costs[k] - xv.dot(model.quadratic() * xv));
+  }
+}
+
+}  // namespace internal
+
 // Step 2 on a collocation set, from the model's current beta. With options.whiten Ceres works on
 // whitened coordinates (whitening.h): from *whitening if it is given and valid, else from one QR
 // at the current beta.
+// data, if given, adds its value residuals (rollout_costs.h) with options.rollouts.weight.
 template <int n, int m>
 bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
             const SolverOptions& options, ValueModel* model, SolverSummary* summary,
-            const Whitening* whitening = nullptr) {
+            const Whitening* whitening = nullptr, const RolloutCosts* data = nullptr) {
   const int num_hidden = model->num_hidden();
   const bool whiten = options.whiten;
   std::unique_ptr<WhitenedHjb<n, m>> whitened;
@@ -454,6 +522,19 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
         whiten ? new WhitenedHjbCostFunction<n, m>(whitened.get(), i)
                : MakeHjbCost(options.jacobian, &set, model, &law, i);
     problem.AddResidualBlock(cost, nullptr, parameters);
+  }
+  if (data != nullptr && data->costs.size() > 0) {
+    Eigen::MatrixXd d;
+    Eigen::VectorXd target;
+    internal::ValueDataRows(set, *model, *data, options.rollouts.weight, &d, &target);
+    if (whiten) {
+      // Rows j of D become j S^-1 R^-1: D beta = (D S^-1 R^-1) gamma.
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rows = d;
+      whitened->whitening().WhitenRows(static_cast<int>(rows.rows()), rows.data());
+      d = rows;
+    }
+    problem.AddResidualBlock(new internal::LinearResiduals(std::move(d), std::move(target)),
+                             nullptr, parameters);
   }
   if (options.regularization > 0) {
     // lambda ||beta||^2 = ||sqrt(lambda) S^-1 R^-1 gamma||^2 in whitened coordinates.
@@ -503,12 +584,14 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
 // [lower, upper], runs Steps 1, 1b and 2. With initial (a model of the same shape, e.g. a
 // previous solve's), its features and beta are the start instead of a new draw and Step 1.
 // Solve() calls it once per training region; call it yourself to give your own points or to
-// continue from a saved model. summary's step times and costs are this solve's; total_seconds
+// continue from a saved model. With data (rollout_costs.h), Step 2 also fits V to those values
+// and Step 1b is skipped (it fits the HJB alone). summary's step times and costs are this solve's; total_seconds
 // accumulates. On failure returns false with summary->message set; *model is then unspecified.
 template <typename Problem>
 bool SolveOnPoints(const Problem& problem, const SolverOptions& options, const PointMatrix& points,
                    const Eigen::VectorXd& lower, const Eigen::VectorXd& upper, ValueModel* model,
-                   SolverSummary* summary, const ValueModel* initial = nullptr) {
+                   SolverSummary* summary, const ValueModel* initial = nullptr,
+                   const RolloutCosts* data = nullptr) {
   constexpr int n = Problem::kNumStates;
   constexpr int m = Problem::kNumControls;
   const internal::Stopwatch total;
@@ -565,7 +648,9 @@ bool SolveOnPoints(const Problem& problem, const SolverOptions& options, const P
   // The last step's QR whitens the refinement (the Jacobian at its start point, one step
   // behind the refinement's own start; whitening needs only a nearby point).
   Whitening whitening;
-  for (int k = 0; k < options.policy_iterations && !(cost <= converged); ++k) {
+  const bool with_data = data != nullptr && data->costs.size() > 0;
+  const int policy_iterations = with_data ? 0 : options.policy_iterations;
+  for (int k = 0; k < policy_iterations && !(cost <= converged); ++k) {
     const Eigen::VectorXd previous = model->beta();
     if (!PolicyIterationStep(set, law, options.regularization, options.ceres.min_lm_diagonal,
                              model, &summary->message, &whitening, &workspace)) {
@@ -584,7 +669,7 @@ bool SolveOnPoints(const Problem& problem, const SolverOptions& options, const P
   summary->final_cost = cost;
 
   if (options.ceres.max_num_iterations > 0 && options.residual_tolerance > 0 &&
-      cost <= converged) {
+      cost <= converged && !with_data) {
     // Ceres would stop at its iteration 0; setting it up costs a Jacobian evaluation and Ceres'
     // own M x N matrix (4.8 s at 3000 x 25000), for nothing.
     summary->refinement_note = "the residual tolerance was met before the refinement";
@@ -598,7 +683,9 @@ bool SolveOnPoints(const Problem& problem, const SolverOptions& options, const P
     // Ceres allocates its own Jacobian; the QR buffer is no longer needed.
     workspace = Eigen::MatrixXd();
     summary->refined = true;
-    if (!Refine(set, law, options, model, summary, &whitening)) return false;
+    if (!Refine(set, law, options, model, summary, &whitening, data)) return false;
+    // With data the refinement's cost has more terms than the HJB cost of Step 1b.
+    if (with_data) summary->initial_cost = summary->ceres.initial_cost;
     summary->refine_seconds = refine.Seconds();
   }
   summary->total_seconds += total.Seconds();
@@ -616,6 +703,9 @@ namespace internal {
 // some growth is the price of fitting the states outside, but a fit that fails on the domain
 // cannot give V there, however the boundary's closed loop looks.
 constexpr double kRegionResidualGrowth = 10.0;
+// Step 3 is skipped when the rms HJB residual on the domain is at most this share of the rms
+// running cost: V is then as good as the rollouts' RK4 costs could make it.
+constexpr double kRolloutSkip = 1e-8;
 }  // namespace internal
 
 template <typename Problem>
@@ -689,11 +779,88 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
       region_points = static_cast<int>(tube.points.rows());
       ++rounds;
     }
+    region_seconds = region.Seconds() - (summary->total_seconds - first_solve);
+  }
+  // Step 3. SolveOnPoints resets the summary: the region's note is kept across it.
+  const std::string region_note = summary->region_note;
+  RolloutCosts data;
+  double rollout_seconds = 0;
+  int rollout_fits = 0;
+  std::string rollout_note;
+  double initial_gaps[2] = {0, 0};
+  bool rollouts = options.rollouts.starts > 0;
+  if (rollouts) {
+    // Where the HJB already holds to the simulation's own accuracy there is nothing to fit.
+    double mean_r2 = 0;
+    for (int i = 0; i < domain_points.rows(); ++i) {
+      const double r = problem.StateCost(domain_points.row(i).data());
+      mean_r2 += r * r / domain_points.rows();
+    }
+    if (Validate(problem, *model, domain_points).rms_residual <=
+        internal::kRolloutSkip * std::sqrt(mean_r2)) {
+      rollouts = false;
+      summary->rollout_note = "not needed: the HJB residual is below 1e-8 of the running cost";
+    }
+  }
+  if (rollouts) {
+    const internal::Stopwatch rollout;
+    const double before = summary->total_seconds;
+    const uint64_t seed = DeriveSeed(options.sampling_seed, 200);
+    data = SampleRolloutCosts(problem, *model, domain_lower, domain_upper, options.rollouts, seed);
+    initial_gaps[0] = data.median_gap;
+    initial_gaps[1] = data.max_gap;
+    SolverOptions fit = options;
+    for (int round = 0; round < options.rollouts.rounds && data.costs.size() > 0; ++round) {
+      const ValueModel previous = *model;
+      const SolverSummary previous_summary = *summary;
+      const double domain_rms = Validate(problem, *model, domain_points).rms_residual;
+      if (!SolveOnPoints(problem, fit, points, lower, upper, model, summary, &previous, &data)) {
+        return false;
+      }
+      RolloutCosts next =
+          SampleRolloutCosts(problem, *model, domain_lower, domain_upper, options.rollouts, seed);
+      const double fitted_rms = Validate(problem, *model, domain_points).rms_residual;
+      VLOG(1) << "rollout fit " << round + 1 << ": |J - V| / J median " << data.median_gap
+              << " -> " << next.median_gap << ", max " << data.max_gap << " -> " << next.max_gap
+              << "; rms HJB residual on the domain " << domain_rms << " -> " << fitted_rms;
+      // Kept only if V and the new closed loop agree better, no run is lost, and the fit on the
+      // domain held (as for the training region).
+      const bool residual_held = fitted_rms <= internal::kRegionResidualGrowth * domain_rms;
+      if (!(next.median_gap < data.median_gap && next.max_gap <= data.max_gap &&
+            next.unsettled <= data.unsettled && residual_held)) {
+        const double seconds = summary->total_seconds;
+        *model = previous;
+        *summary = previous_summary;
+        summary->total_seconds = seconds;
+        rollout_note = residual_held
+                           ? "rollout fit not kept: V and its closed loop did not agree better"
+                           : "rollout fit not kept: the HJB residual on the domain grew more "
+                             "than 10x";
+        break;
+      }
+      data = std::move(next);
+      ++rollout_fits;
+    }
+    rollout_seconds = rollout.Seconds() - (summary->total_seconds - before);
+  }
+  if (options.region.type == TrainingRegion::kTrajectories) {
     // Where the final closed loop from the domain's boundary goes, against the training box.
     check = SampleTrajectoryTube(problem, *model, domain_lower, domain_upper, options.region, 0,
                                  options.sampling_seed, &lower, &upper);
-    region_seconds = region.Seconds() - (summary->total_seconds - first_solve);
   }
+  if (rollouts) {
+    summary->rollout_fits = rollout_fits;
+    summary->rollout_initial_median_gap = initial_gaps[0];
+    summary->rollout_initial_max_gap = initial_gaps[1];
+    summary->rollout_points = static_cast<int>(data.costs.size());
+    summary->rollout_trajectories = data.trajectories;
+    summary->rollout_unsettled = data.unsettled;
+    summary->rollout_median_gap = data.median_gap;
+    summary->rollout_max_gap = data.max_gap;
+    summary->rollout_seconds = rollout_seconds;
+    summary->rollout_note = rollout_note;
+  }
+  summary->region_note = region_note;
   summary->region_rounds = rounds;
   summary->region_points = region_points;
   summary->region_trajectories = check.trajectories;
