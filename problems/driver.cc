@@ -1190,7 +1190,9 @@ int Report(const RunRecord& r) {
         << " diverged, median |J - V|/V " << s.region_median_gap << "\n";
     if (!s.region_note.empty()) out << "  note               " << s.region_note << "\n";
   }
-  if (o.rollouts.starts > 0) {
+  if (o.rollouts.starts > 0 && s.rollout_trajectories == 0) {
+    out << "rollout fit          " << s.rollout_note << "\n";
+  } else if (o.rollouts.starts > 0) {
     out << "rollout fit          " << s.rollout_fits << " fit(s) kept, " << s.rollout_points
         << " values from " << s.rollout_trajectories << " runs (" << s.rollout_unsettled
         << " unsettled), " << s.rollout_seconds << " s simulating\n"
