@@ -15,6 +15,7 @@
 //   policy.h       the learned controller u(x), one state or a batch
 //   simulation.h   closed-loop simulation (Boost.Odeint) and Monte Carlo statistics
 //   training_region.h  where the HJB is enforced: the domain and its closed loops' tube
+//   rollout_costs.h    the closed loop's realised cost-to-go, the rollout fit's value data
 //   trajectory_optimization.h  the optimal cost from one start, by multiple shooting
 //   verification.h the learned V and closed loop against trajectory optimisation
 //   validation.h   errors against exact solutions, HJB residual, stability, sublevel sets
@@ -31,6 +32,7 @@
 #include "xtfc/model_io.h"
 #include "xtfc/policy.h"
 #include "xtfc/problem.h"
+#include "xtfc/rollout_costs.h"
 #include "xtfc/sampling.h"
 #include "xtfc/simulation.h"
 #include "xtfc/solver.h"
