@@ -33,7 +33,8 @@ Eigen::MatrixXd LinearFeedbackCost(const Linearization& lin, const Eigen::Matrix
     }
   }
   const Eigen::MatrixXd c = lin.q + g.transpose() * lin.r * g;
-  const Eigen::VectorXd x = k.fullPivLu().solve(-Eigen::Map<const Eigen::VectorXd>(c.data(), n * n));
+  const Eigen::VectorXd x =
+      k.fullPivLu().solve(-Eigen::Map<const Eigen::VectorXd>(c.data(), n * n));
   return Eigen::Map<const Eigen::MatrixXd>(x.data(), n, n);
 }
 

@@ -9,8 +9,9 @@
 // with its realised cost-to-go, are value data, and fitting V to them next to the HJB residual
 // (SolverOptions::rollouts) is approximate policy iteration with the simulated evaluation.
 //
-//   xtfc::RolloutCosts data = xtfc::SampleRolloutCosts(problem, model, lower, upper, options, seed);
-//   // data.points (K x n) and data.costs (K): V(data.points.row(k)) should equal data.costs[k].
+//   xtfc::RolloutCosts data =
+//       xtfc::SampleRolloutCosts(problem, model, lower, upper, options, seed);
+//   // data.points (K x n), data.costs (K): V(data.points.row(k)) should equal data.costs[k].
 
 #ifndef XTFC_ROLLOUT_COSTS_H_
 #define XTFC_ROLLOUT_COSTS_H_
@@ -68,11 +69,6 @@ struct RolloutCosts {
   double max_gap = 0;
 };
 
-// Simulates the model's closed loop from options.starts points spread over [lower, upper] and
-// returns the states along each settled run with their realised cost-to-go, plus the LQR
-// value x(T)^T P x(T) of what is left at the end. A run counts as unsettled when x(T)^T P x(T)
-// is above kRolloutSettled of its start's, or it leaves 3x the box. Without an LQR solution (no time scale)
-// nothing is sampled.
 namespace internal {
 
 // A run has come home when x(T)^T P x(T) is at most this share of its start's: the tail's LQR
@@ -123,8 +119,9 @@ RolloutRun Rollout(const Problem& problem, const Control& control, const ValueMo
 // Simulates the model's closed loop from options.starts points spread over [lower, upper] and
 // returns the states along each settled run with their realised cost-to-go, plus the LQR
 // value x(T)^T P x(T) of what is left at the end. A run counts as unsettled when x(T)^T P x(T)
-// is above kRolloutSettled of its start's, or it leaves 3x the box. Without an LQR solution (no time scale)
-// nothing is sampled. Runs are split over options.num_threads; the result does not depend on it.
+// is above kRolloutSettled of its start's, or it leaves 3x the box. Without an LQR solution (no
+// time scale) nothing is sampled. Runs are split over options.num_threads; the result does not
+// depend on it.
 template <typename Problem>
 RolloutCosts SampleRolloutCosts(const Problem& problem, const ValueModel& model,
                                 const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,

@@ -585,8 +585,9 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
 // previous solve's), its features and beta are the start instead of a new draw and Step 1.
 // Solve() calls it once per training region; call it yourself to give your own points or to
 // continue from a saved model. With data (rollout_costs.h), Step 2 also fits V to those values
-// and Step 1b is skipped (it fits the HJB alone). summary's step times and costs are this solve's; total_seconds
-// accumulates. On failure returns false with summary->message set; *model is then unspecified.
+// and Step 1b is skipped (it fits the HJB alone). summary's step times and costs are this
+// solve's; total_seconds accumulates. On failure returns false with summary->message set;
+// *model is then unspecified.
 template <typename Problem>
 bool SolveOnPoints(const Problem& problem, const SolverOptions& options, const PointMatrix& points,
                    const Eigen::VectorXd& lower, const Eigen::VectorXd& upper, ValueModel* model,
@@ -809,12 +810,12 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
     data = SampleRolloutCosts(problem, *model, domain_lower, domain_upper, options.rollouts, seed);
     initial_gaps[0] = data.median_gap;
     initial_gaps[1] = data.max_gap;
-    SolverOptions fit = options;
     for (int round = 0; round < options.rollouts.rounds && data.costs.size() > 0; ++round) {
       const ValueModel previous = *model;
       const SolverSummary previous_summary = *summary;
       const double domain_rms = Validate(problem, *model, domain_points).rms_residual;
-      if (!SolveOnPoints(problem, fit, points, lower, upper, model, summary, &previous, &data)) {
+      if (!SolveOnPoints(problem, options, points, lower, upper, model, summary, &previous,
+                         &data)) {
         return false;
       }
       RolloutCosts next =
