@@ -788,8 +788,10 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
   double rollout_seconds = 0;
   int rollout_fits = 0;
   std::string rollout_note;
-  double initial_gaps[2] = {0, 0};
+  double initial_median_gap = 0, initial_max_gap = 0;
   bool rollouts = options.rollouts.starts > 0;
+  // The rms HJB residual on the domain of the current model; each kept fit updates it.
+  double domain_rms = 0;
   if (rollouts) {
     // Where the HJB already holds to the simulation's own accuracy there is nothing to fit.
     double mean_r2 = 0;
@@ -797,8 +799,8 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
       const double r = problem.StateCost(domain_points.row(i).data());
       mean_r2 += r * r / domain_points.rows();
     }
-    if (Validate(problem, *model, domain_points).rms_residual <=
-        internal::kRolloutSkip * std::sqrt(mean_r2)) {
+    domain_rms = Validate(problem, *model, domain_points).rms_residual;
+    if (domain_rms <= internal::kRolloutSkip * std::sqrt(mean_r2)) {
       rollouts = false;
       summary->rollout_note = "not needed: the HJB residual is below 1e-8 of the running cost";
     }
@@ -808,12 +810,11 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
     const double before = summary->total_seconds;
     const uint64_t seed = DeriveSeed(options.sampling_seed, 200);
     data = SampleRolloutCosts(problem, *model, domain_lower, domain_upper, options.rollouts, seed);
-    initial_gaps[0] = data.median_gap;
-    initial_gaps[1] = data.max_gap;
+    initial_median_gap = data.median_gap;
+    initial_max_gap = data.max_gap;
     for (int round = 0; round < options.rollouts.rounds && data.costs.size() > 0; ++round) {
       const ValueModel previous = *model;
       const SolverSummary previous_summary = *summary;
-      const double domain_rms = Validate(problem, *model, domain_points).rms_residual;
       if (!SolveOnPoints(problem, options, points, lower, upper, model, summary, &previous,
                          &data)) {
         return false;
@@ -840,6 +841,7 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
         break;
       }
       data = std::move(next);
+      domain_rms = fitted_rms;
       ++rollout_fits;
     }
     rollout_seconds = rollout.Seconds() - (summary->total_seconds - before);
@@ -851,8 +853,8 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
   }
   if (rollouts) {
     summary->rollout_fits = rollout_fits;
-    summary->rollout_initial_median_gap = initial_gaps[0];
-    summary->rollout_initial_max_gap = initial_gaps[1];
+    summary->rollout_initial_median_gap = initial_median_gap;
+    summary->rollout_initial_max_gap = initial_max_gap;
     summary->rollout_points = static_cast<int>(data.costs.size());
     summary->rollout_trajectories = data.trajectories;
     summary->rollout_unsettled = data.unsettled;
