@@ -756,12 +756,17 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
               << tube.median_gap << " -> " << after.median_gap << ", max " << tube.max_gap
               << " -> " << after.max_gap << "; rms HJB residual on the domain " << domain_rms
               << " -> " << grown_rms;
-      // Kept only if V and its own closed loop agree better from the domain's boundary, at the
-      // median and at the worst start, and the fit on the domain itself held: a region larger
-      // than the model can fit can improve the boundary's closed loop while V inside the
-      // domain, which is what the user asked for, gets far worse.
-      if (!(after.median_gap <= tube.median_gap && after.max_gap < tube.max_gap &&
-            grown_rms <= internal::kRegionResidualGrowth * domain_rms)) {
+      // Kept only if the fit on the domain itself held, and V and its own closed loop agree
+      // better from the domain's boundary: fewer runs lost, or as many and a closer agreement
+      // at the median and at the worst start. A region larger than the model can fit can
+      // improve the boundary's closed loop while V inside the domain, which is what the user
+      // asked for, gets far worse. A lost run outweighs any gap: its controller fails.
+      const int lost_before = tube.diverged + tube.unsettled;
+      const int lost_after = after.diverged + after.unsettled;
+      const bool closer = lost_after < lost_before ||
+                          (lost_after == lost_before && after.median_gap <= tube.median_gap &&
+                           after.max_gap < tube.max_gap);
+      if (!(closer && grown_rms <= internal::kRegionResidualGrowth * domain_rms)) {
         const double seconds = summary->total_seconds;
         *model = previous;
         *summary = previous_summary;
