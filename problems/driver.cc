@@ -52,7 +52,7 @@ DEFINE_double(residual_tolerance, kDefaults.residual_tolerance,
               "r(x) over the points (0: off).");
 DEFINE_double(stall_tolerance, kDefaults.stall_tolerance,
               "Stop the refinement (converged) once the cost fell by less than this, relative, "
-              "over the last two accepted steps (0: off).");
+              "over the last five accepted steps (0: off).");
 DEFINE_string(jacobian, xtfc::JacobianTypeToString(kDefaults.jacobian), "Residual Jacobian: structured (envelope theorem) or "
                                       "autodiff (DynamicAutoDiffCostFunction).");
 DEFINE_bool(whiten, kDefaults.whiten, "Refine in whitened coordinates beta = S^-1 R^-1 gamma "

@@ -108,7 +108,8 @@ void SetDriverDefaults(const std::string& problem) {
     SetDefault("policy_iterations", "0");
     // Under either limit the fit cannot reach zero and, unbounded, its weights grow until they
     // cancel (max |beta| 1.6e13, V rounding 0.016); this lambda bounds them at ~1e10 and, with
-    // the rollout fit, gave the best verified V (README, "Accuracy where no closed form exists").
+    // the rollout fit, gave the best verified V under tanh (README, "Accuracy where no closed
+    // form exists"). BuildProblem raises it under the clip.
     SetDefault("regularization", "1e-28");
   } else if (problem == "detumbling") {
     // Body rates decay with time constant ~J / k ~ 20 s: 200 s brings |x| from 1.7 below 1e-3.
@@ -169,7 +170,15 @@ bool BuildProblem(Pendulum* problem, std::string* error) {
     if (!PositiveList("q_diag", FLAGS_q_diag, 2, &q, error)) return false;
     problem->state_weight = q;
   }
-  return ApplyProblemFlags(problem, error);
+  if (!ApplyProblemFlags(problem, error)) return false;
+  // Under the clip the kinks leave a larger residual, and a firmer bound on the weights gave the
+  // better verified V and closed loop (README, "Accuracy where no closed form exists").
+  gflags::CommandLineFlagInfo info;
+  if (problem->control_limits.type == ControlLimitType::kClip &&
+      gflags::GetCommandLineFlagInfo("regularization", &info) && info.is_default) {
+    SetDefault("regularization", "1e-24");
+  }
+  return true;
 }
 
 bool BuildProblem(Detumbling* problem, std::string* error) {

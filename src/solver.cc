@@ -1,3 +1,5 @@
+#include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <sstream>
 #include <vector>
@@ -125,6 +127,16 @@ bool SolverOptions::IsValid(std::string* error) const {
     out << "initial_trust_region_radius must be positive and finite, got "
         << ceres.initial_trust_region_radius;
     *error = out.str();
+    return false;
+  }
+  // Ceres 2.1 aborts inside CGNR on a preconditioner it only implements for ITERATIVE_SCHUR,
+  // and SUBSET needs residual blocks that only Solve creates.
+  if (ceres.linear_solver_type == ceres::CGNR && ceres.preconditioner_type != ceres::IDENTITY &&
+      ceres.preconditioner_type != ceres::JACOBI) {
+    std::string name = ceres::PreconditionerTypeToString(ceres.preconditioner_type);
+    std::transform(name.begin(), name.end(), name.begin(),
+                   [](unsigned char c) { return std::tolower(c); });
+    *error = "preconditioner: cgnr takes identity or jacobi, got " + name;
     return false;
   }
   std::string ceres_error;

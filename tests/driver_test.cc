@@ -218,6 +218,10 @@ TEST_F(DriverTest, BadInputFailsCleanly) {
       {"--linear_solver=magic", "--linear_solver"},
       {"--dense_linear_algebra_library=mkl", "--dense_linear_algebra_library"},
       {"--preconditioner=ilu", "--preconditioner"},
+      // Ceres aborts on these with CGNR (exit 134): they are refused before it runs.
+      {"--linear_solver=cgnr --preconditioner=schur_jacobi", "--preconditioner"},
+      {"--linear_solver=cgnr --preconditioner=cluster_tridiagonal", "--preconditioner"},
+      {"--linear_solver=cgnr --preconditioner=subset", "--preconditioner"},
       {"--eta=0", "--eta"},
       {"--eta=nan", "--eta"},
       {"--max_linear_solver_iterations=0", "--max_linear_solver_iterations"},
@@ -335,15 +339,19 @@ TEST_F(DriverTest, DetumblingAccuracyAndClosedLoop) {
             1e-6);
   EXPECT_EQ(j["closed_loop"]["converged_fraction"].get<double>(), 1.0);
 
-  // Under the torque box the learned closed loop does worse than the clipped LQR from some start
-  // (README, "Accuracy without a closed form"): the driver says so and exits 5.
+  // Under the torque box the domain's fit loses closed-loop runs from two corners: the first
+  // region round removes those losses, so it is kept although the median gap grows (the
+  // training-region rule). The fit stays loose (HJB rms ~8% of r at the kinks of the clip), and
+  // the driver says so and exits 4, with every closed-loop start converging.
   r = Run(XTFC_DETUMBLING, "--u_max=0.5 --output_dir=" + (dir_ / "limited").string());
-  ASSERT_EQ(r.code, 5) << r.err;
-  EXPECT_NE(r.err.find("verdict: the learned closed loop does worse than the limited LQR"),
-            std::string::npos) << r.err;
+  ASSERT_EQ(r.code, 4) << r.err;
+  EXPECT_NE(r.err.find("verdict: loose fit"), std::string::npos) << r.err;
   j = Summary(dir_ / "limited");
-  EXPECT_EQ(j["verdict"]["exit_code"], 5);
-  EXPECT_GT(j["closed_loop"]["worse_than_lqr"].get<int>(), 0);
+  EXPECT_EQ(j["verdict"]["exit_code"], 4);
+  EXPECT_EQ(j["training_region"]["rounds"], 2) << j["training_region"]["note"];
+  EXPECT_EQ(j["training_region"]["closed_loop_diverged"], 0);
+  EXPECT_EQ(j["training_region"]["closed_loop_unsettled"], 0);
+  EXPECT_LT(j["training_region"]["lower"][0].get<double>(), -1.0);
   EXPECT_TRUE(j["validation"]["max_abs_value_error"].is_null());  // no closed form with limits
   EXPECT_EQ(j["closed_loop"]["converged_fraction"].get<double>(), 1.0);
   EXPECT_LE(j["closed_loop"]["max_control_violation"].get<double>(), 0.0);

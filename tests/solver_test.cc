@@ -290,6 +290,20 @@ TEST(Solve, RejectsBadOptionsAndProblems) {
   options.regularization = -1;
   EXPECT_FALSE(Solve(DoubleIntegrator(), options, &model, &summary));
   EXPECT_NE(summary.message.find("regularization"), std::string::npos);
+  // Ceres itself would abort on these (they exist for ITERATIVE_SCHUR).
+  for (const ceres::PreconditionerType p :
+       {ceres::SCHUR_JACOBI, ceres::CLUSTER_JACOBI, ceres::CLUSTER_TRIDIAGONAL, ceres::SUBSET}) {
+    options = Machinery();
+    options.ceres.linear_solver_type = ceres::CGNR;
+    options.ceres.preconditioner_type = p;
+    EXPECT_FALSE(Solve(DoubleIntegrator(), options, &model, &summary));
+    EXPECT_EQ(summary.message.rfind("preconditioner: cgnr takes identity or jacobi", 0), 0u)
+        << summary.message;
+  }
+  options = Machinery();
+  options.ceres.linear_solver_type = ceres::CGNR;
+  options.ceres.preconditioner_type = ceres::JACOBI;
+  EXPECT_TRUE(Solve(DoubleIntegrator(), options, &model, &summary)) << summary.message;
 
   DoubleIntegrator problem;
   problem.control_weight(0, 0) = -1;
