@@ -20,6 +20,7 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(LAPACK REQUIRED)
 find_package(Boost 1.71 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
+find_package(gflags REQUIRED)
 
 add_library(xtfc
   src/c_export.cc
@@ -55,7 +56,15 @@ target_link_libraries(xtfc
 target_compile_options(xtfc PRIVATE -Wall -Wextra)
 set_target_properties(xtfc PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
-install(TARGETS xtfc EXPORT xtfcTargets
+# The command-line layer (xtfc/cli.h): flags, outputs, saved models, the closed loop and the
+# verifier for any problem, the paper's and a user's alike (xtfc::cli::Main).
+add_library(xtfc_cli src/cli.cc)
+add_library(xtfc::cli ALIAS xtfc_cli)
+set_target_properties(xtfc_cli PROPERTIES EXPORT_NAME cli POSITION_INDEPENDENT_CODE ON)
+target_link_libraries(xtfc_cli PUBLIC xtfc gflags PRIVATE nlohmann_json::nlohmann_json)
+target_compile_options(xtfc_cli PRIVATE -Wall -Wextra)
+
+install(TARGETS xtfc xtfc_cli EXPORT xtfcTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY include/xtfc DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
@@ -71,10 +80,11 @@ install(FILES
   DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/xtfc)
 
 if(XTFC_BUILD_DRIVERS)
-  find_package(gflags REQUIRED)
-  add_library(xtfc_driver STATIC problems/driver.cc problems/problem_flags.cc)
+  # The paper's problems and their own flags, for their drivers and the tools that load their
+  # models.
+  add_library(xtfc_driver STATIC problems/problem_flags.cc)
   target_include_directories(xtfc_driver PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-  target_link_libraries(xtfc_driver PUBLIC xtfc::xtfc gflags PRIVATE nlohmann_json::nlohmann_json)
+  target_link_libraries(xtfc_driver PUBLIC xtfc::cli)
   foreach(driver double_integrator nonlinear pendulum detumbling)
     add_executable(xtfc_${driver} problems/${driver}_main.cc)
     target_link_libraries(xtfc_${driver} PRIVATE xtfc_driver)

@@ -3,17 +3,13 @@
 //   xtfc_detumbling [--inertia=20,1.2,0.9,1.2,17,1.4,0.9,1.4,15 --q_diag=1,1,1 --r_diag=1,1,1]
 //                   [--u_max=0.5] [solver flags]
 
-#include "problems/driver.h"
+#include "xtfc/cli.h"
 #include "problems/problem_flags.h"
 
 int main(int argc, char** argv) {
-  xtfc::driver::SetDriverDefaults("detumbling");
-  xtfc::driver::Init(
-      "Learns the optimal detumbling controller of a rigid spacecraft (the paper's Problem 4) "
-      "from the HJB equation with X-TFC and Ceres.\nUsage: xtfc_detumbling [flags]",
-      &argc, &argv);
-  xtfc::Detumbling problem;
-  std::string error;
-  if (!xtfc::driver::BuildProblem(&problem, &error)) return xtfc::driver::Fail(error);
-  return xtfc::driver::Run("detumbling", problem);
+  return xtfc::cli::Main<xtfc::Detumbling>(
+      argc, argv,
+      xtfc::cli::PaperCli<xtfc::Detumbling>(
+          "Learns the optimal detumbling controller of a rigid spacecraft (the paper's Problem 4) "
+          "from the HJB equation with X-TFC and Ceres.\nUsage: xtfc_detumbling [flags]"));
 }

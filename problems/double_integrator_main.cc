@@ -2,16 +2,13 @@
 //
 //   xtfc_double_integrator [--state_weight=0.5] [--control_weight=0.5] [solver flags]
 
-#include "problems/driver.h"
+#include "xtfc/cli.h"
 #include "problems/problem_flags.h"
 
 int main(int argc, char** argv) {
-  xtfc::driver::Init(
-      "Learns the optimal feedback controller of the double integrator (the paper's Problem 1) "
-      "from the HJB equation with X-TFC and Ceres.\nUsage: xtfc_double_integrator [flags]",
-      &argc, &argv);
-  xtfc::DoubleIntegrator problem;
-  std::string error;
-  if (!xtfc::driver::BuildProblem(&problem, &error)) return xtfc::driver::Fail(error);
-  return xtfc::driver::Run("double_integrator", problem);
+  return xtfc::cli::Main<xtfc::DoubleIntegrator>(
+      argc, argv,
+      xtfc::cli::PaperCli<xtfc::DoubleIntegrator>(
+          "Learns the optimal feedback controller of the double integrator (the paper's Problem 1) "
+          "from the HJB equation with X-TFC and Ceres.\nUsage: xtfc_double_integrator [flags]"));
 }

@@ -11,11 +11,11 @@
 #include <string>
 
 #include "gflags/gflags.h"
-#include "problems/driver.h"
+#include "xtfc/cli.h"
 #include "problems/saved_model_tool.h"
 #include "xtfc/c_export.h"
 
-DEFINE_string(model, "", "A model saved by a driver's --save_model.");
+DECLARE_string(model);
 DEFINE_string(prefix, "xtfc", "Prefix of the exported names and of the two files (a C identifier).");
 DEFINE_string(input_matrix, "auto",
               "auto (fold B in where it is constant over the training box, else a hook), "
@@ -23,7 +23,7 @@ DEFINE_string(input_matrix, "auto",
               "supplies <prefix>_input_matrix).");
 DECLARE_string(output_dir);
 
-namespace xtfc::driver {
+namespace xtfc::cli {
 namespace {
 
 template <typename Problem>
@@ -50,7 +50,7 @@ int ExportModel(const Problem& problem, const SavedModel& saved, CExportOptions 
   return kSuccess;
 }
 
-int Main() {
+int ToolMain() {
   if (FLAGS_model.empty()) return Fail("--model: required");
   if (FLAGS_output_dir.empty()) return Fail("--output_dir: required");
   CExportOptions options;
@@ -73,12 +73,12 @@ int Main() {
 }
 
 }  // namespace
-}  // namespace xtfc::driver
+}  // namespace xtfc::cli
 
 int main(int argc, char** argv) {
-  xtfc::driver::Init(
+  xtfc::cli::Init(
       "Writes a saved xtfc model as a dependency-free C99 controller (<prefix>.h, <prefix>.c)."
       "\nUsage: xtfc_export --model=model.json --output_dir=DIR [--prefix=xtfc]",
       &argc, &argv);
-  return xtfc::driver::Main();
+  return xtfc::cli::ToolMain();
 }

@@ -3,16 +3,13 @@
 //   xtfc_nonlinear [solver flags]
 //   xtfc_nonlinear --u_max=0.5     # the paper's constrained case (clipped control)
 
-#include "problems/driver.h"
+#include "xtfc/cli.h"
 #include "problems/problem_flags.h"
 
 int main(int argc, char** argv) {
-  xtfc::driver::Init(
-      "Learns the optimal feedback controller of the paper's nonlinear benchmark (Problem 2) "
-      "from the HJB equation with X-TFC and Ceres.\nUsage: xtfc_nonlinear [flags]",
-      &argc, &argv);
-  xtfc::Nonlinear problem;
-  std::string error;
-  if (!xtfc::driver::BuildProblem(&problem, &error)) return xtfc::driver::Fail(error);
-  return xtfc::driver::Run("nonlinear", problem);
+  return xtfc::cli::Main<xtfc::Nonlinear>(
+      argc, argv,
+      xtfc::cli::PaperCli<xtfc::Nonlinear>(
+          "Learns the optimal feedback controller of the paper's nonlinear benchmark (Problem 2) "
+          "from the HJB equation with X-TFC and Ceres.\nUsage: xtfc_nonlinear [flags]"));
 }

@@ -3,18 +3,14 @@
 //   xtfc_pendulum [--mass=1 --length=0.5 --inertia_com=0.0833 --gravity=9.81]
 //                 [--q_diag=1,1 --control_weight=1 --u_max=8] [solver flags]
 
-#include "problems/driver.h"
+#include "xtfc/cli.h"
 #include "problems/problem_flags.h"
 
 int main(int argc, char** argv) {
-  xtfc::driver::SetDriverDefaults("pendulum");
-  xtfc::driver::Init(
-      "Learns the optimal feedback controller of the torque-limited inverted pendulum (the "
-      "paper's Problem 3) from the HJB equation with X-TFC and Ceres.\n"
-      "Usage: xtfc_pendulum [flags]",
-      &argc, &argv);
-  xtfc::Pendulum problem;
-  std::string error;
-  if (!xtfc::driver::BuildProblem(&problem, &error)) return xtfc::driver::Fail(error);
-  return xtfc::driver::Run("pendulum", problem);
+  return xtfc::cli::Main<xtfc::Pendulum>(
+      argc, argv,
+      xtfc::cli::PaperCli<xtfc::Pendulum>(
+          "Learns the optimal feedback controller of the torque-limited inverted pendulum (the "
+          "paper's Problem 3) from the HJB equation with X-TFC and Ceres.\n"
+          "Usage: xtfc_pendulum [flags]"));
 }

@@ -6,7 +6,7 @@
 #include <vector>
 
 #include "gflags/gflags.h"
-#include "problems/driver.h"
+#include "xtfc/cli.h"
 
 DECLARE_string(control_weight);
 
@@ -26,8 +26,7 @@ DEFINE_string(r_diag, "", "Detumbling: diagonal of R, 3 comma-separated values (
 DEFINE_string(inertia, "", "Detumbling: inertia matrix J, 9 numbers row-major [kg m^2] (default: "
                            "the paper's).");
 
-namespace xtfc::driver {
-namespace {
+namespace xtfc::cli {
 
 // Each problem's own parameters, defined above. A driver accepts only its own problem's: with
 // every problem's flags linked into every binary, "xtfc_double_integrator --mass=-5" would
@@ -42,6 +41,8 @@ const std::vector<std::string>& OwnParameters(const std::string& problem) {
   const auto it = kParameters.find(problem);
   return it == kParameters.end() ? kNone : it->second;
 }
+
+namespace {
 
 std::vector<std::string> AllOwnParameters() {
   std::vector<std::string> all;
@@ -128,16 +129,10 @@ void SetDriverDefaults(const std::string& problem) {
 
 std::vector<std::string> ProblemParameters(const std::string& problem) {
   std::vector<std::string> names = OwnParameters(problem);
-  for (const char* name : {"domain_lower", "domain_upper", "control_weight", "control_limit",
-                           "u_min", "u_max"}) {
-    names.push_back(name);
-  }
+  for (const std::string& name : SharedProblemParameters()) names.push_back(name);
   return names;
 }
 
-bool IsOtherProblemsParameter(const std::string& problem, const std::string& name) {
-  return Contains(AllOwnParameters(), name) && !Contains(OwnParameters(problem), name);
-}
 
 bool BuildProblem(DoubleIntegrator* problem, std::string* error) {
   if (!RejectForeignParameters("double_integrator", error)) return false;
@@ -211,4 +206,4 @@ bool BuildProblem(Detumbling* problem, std::string* error) {
   return ApplyProblemFlags(problem, error);
 }
 
-}  // namespace xtfc::driver
+}  // namespace xtfc::cli

@@ -15,8 +15,10 @@
 #include "problems/double_integrator.h"
 #include "problems/nonlinear.h"
 #include "problems/pendulum.h"
+#include "problems/registry.h"
+#include "xtfc/cli.h"
 
-namespace xtfc::driver {
+namespace xtfc::cli {
 
 // Sets the flag defaults a problem's driver uses where the library's do not suit it (before the
 // command line is parsed); xtfc_bench calls it too, so its "(defaults)" are the driver's.
@@ -25,9 +27,8 @@ void SetDriverDefaults(const std::string& problem);
 // The parameters that define a problem's instance: its own flags and the shared ones (domain,
 // control weight, limits). A saved model records these and nothing else.
 std::vector<std::string> ProblemParameters(const std::string& problem);
-// True for a parameter of some other problem only (a saved model of an older format lists them
-// all, at their defaults).
-bool IsOtherProblemsParameter(const std::string& problem, const std::string& name);
+// A problem's own flags (Run saves them with the model, after the shared ones).
+const std::vector<std::string>& OwnParameters(const std::string& problem);
 
 // Each fails on a parameter of another problem set away from its default.
 bool BuildProblem(DoubleIntegrator* problem, std::string* error);
@@ -35,6 +36,24 @@ bool BuildProblem(Nonlinear* problem, std::string* error);
 bool BuildProblem(Pendulum* problem, std::string* error);
 bool BuildProblem(Detumbling* problem, std::string* error);
 
-}  // namespace xtfc::driver
+// How cli::Main meets a paper problem: its registry name, its own flags and defaults, and
+// BuildProblem. Another problem's parameter in an older model file is tolerated at its default.
+template <typename Problem>
+ProblemCli<Problem> PaperCli(const std::string& usage) {
+  ProblemCli<Problem> cli;
+  cli.name = ProblemName<Problem>();
+  cli.usage = usage + "\nWith a saved model of this problem: --model=M --points=P [--out=O] to "
+                      "evaluate it, --model=M --verify_starts=N to verify it.";
+  cli.own_parameters = OwnParameters(cli.name);
+  for (const std::string& other : ProblemNames()) {
+    for (const std::string& name : OwnParameters(other)) cli.tolerated.push_back(name);
+  }
+  const std::string name = cli.name;
+  cli.set_defaults = [name] { SetDriverDefaults(name); };
+  cli.build = [](Problem* problem, std::string* error) { return BuildProblem(problem, error); };
+  return cli;
+}
+
+}  // namespace xtfc::cli
 
 #endif  // XTFC_PROBLEMS_PROBLEM_FLAGS_H_

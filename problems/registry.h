@@ -16,7 +16,7 @@
 #include "problems/nonlinear.h"
 #include "problems/pendulum.h"
 
-namespace xtfc::driver {
+namespace xtfc::cli {
 
 template <typename... Problems>
 struct ProblemList {};
@@ -50,6 +50,6 @@ std::vector<std::string> ProblemNames(ProblemList<Problems...>) {
 }
 inline std::vector<std::string> ProblemNames() { return ProblemNames(PaperProblems()); }
 
-}  // namespace xtfc::driver
+}  // namespace xtfc::cli
 
 #endif  // XTFC_PROBLEMS_REGISTRY_H_

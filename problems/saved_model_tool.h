@@ -13,11 +13,11 @@
 
 #include <string>
 
-#include "problems/driver.h"
+#include "xtfc/cli.h"
 #include "problems/problem_flags.h"
 #include "problems/registry.h"
 
-namespace xtfc::driver {
+namespace xtfc::cli {
 
 // run(problem, saved) for the model file at path; its exit code, or kBadInput after one
 // "error: --model: ..." line.
@@ -29,27 +29,25 @@ int RunOnSavedModel(const std::string& path, Run&& run) {
   if (!LoadModel(path, &saved, &error)) return Fail("--model: " + error);
   int code = kBadInput;
   const bool known = VisitProblem(saved.problem, [&](auto problem) {
-    if (!RestoreProblemFlags(saved, &error)) {
-      code = Fail(error);
-      return;
+    using Problem = decltype(problem);
+    std::vector<std::string> others;
+    for (const std::string& name : ProblemNames()) {
+      for (const std::string& parameter : OwnParameters(name)) others.push_back(parameter);
     }
-    constexpr int n = decltype(problem)::kNumStates;
-    constexpr int m = decltype(problem)::kNumControls;
-    if (!BuildProblem(&problem, &error)) {
-      code = Fail("--model: its problem parameters: " + error);
-    } else if (saved.model.num_states() != n || saved.num_controls != m) {
-      code = Fail("--model: " + saved.problem + " has " + std::to_string(n) + " states and " +
-                  std::to_string(m) + " controls, the file " +
-                  std::to_string(saved.model.num_states()) + " and " +
-                  std::to_string(saved.num_controls));
+    std::vector<std::string> parameters = OwnParameters(saved.problem);
+    for (const std::string& shared : SharedProblemParameters()) parameters.push_back(shared);
+    if (!ProblemFromSavedModel(saved, parameters, others,
+                               [](Problem* p, std::string* e) { return BuildProblem(p, e); },
+                               &problem, &error)) {
+      code = Fail(error);
     } else {
-      code = run(static_cast<const decltype(problem)&>(problem), saved);
+      code = run(static_cast<const Problem&>(problem), saved);
     }
   });
   if (!known) return Fail("--model: unknown problem '" + saved.problem + "'");
   return code;
 }
 
-}  // namespace xtfc::driver
+}  // namespace xtfc::cli
 
 #endif  // XTFC_PROBLEMS_SAVED_MODEL_TOOL_H_

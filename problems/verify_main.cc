@@ -16,10 +16,10 @@
 #include <vector>
 
 #include "gflags/gflags.h"
-#include "problems/driver.h"
+#include "xtfc/cli.h"
 #include "problems/saved_model_tool.h"
 
-DEFINE_string(model, "", "A model saved by a driver's --save_model.");
+DECLARE_string(model);
 DEFINE_string(starts, "", "CSV file of starts, one per row (header optional); default: "
                           "--num_starts points spread over the model's domain, corners first.");
 DEFINE_int32(num_starts, 44, "Starts spread over the domain when --starts is not given.");
@@ -30,7 +30,7 @@ DECLARE_string(output_dir);
 DECLARE_uint64(seed);
 DECLARE_double(cost_gap_tolerance);
 
-namespace xtfc::driver {
+namespace xtfc::cli {
 namespace {
 
 template <typename Problem>
@@ -62,58 +62,23 @@ int VerifyModel(const Problem& problem, const SavedModel& saved) {
   if (!PrepareOutputs(&error)) return Fail(error);
 
   const VerificationReport report = Verify(problem, saved.model, starts, options);
-  const VerificationSummary& f = report.summary;
-  std::cout << std::setprecision(3) << "xtfc_verify " << saved.problem << ": " << f.starts
-            << " starts, " << f.seconds << " s\n"
-            << VerificationStatistics(f);
-  if (!FLAGS_output_dir.empty()) {
-    const std::string dir = FLAGS_output_dir + "/";
-    if (!WriteFilesAtomically(
-            {{dir + "verification.csv", VerificationCsv(report, n)},
-             {dir + "verification.json", VerificationSummaryJson(report, options)}},
-            &error)) {
-      return Fail("--output_dir: " + error);
-    }
-  }
-  int code = kSuccess;
-  if (f.optimizer_failures > 0) {
-    for (const StartVerification& v : report.starts) {
-      if (!v.optimizer_success || !v.optimizer_converged) {
-        std::cerr << "verdict: the trajectory optimiser did not converge from x0 = ["
-                  << v.x0.transpose() << "]: " << v.optimizer_message << "\n";
-      }
-    }
-    code = kSolveFailed;
-  }
-  if (f.verified > 0 && !(f.median_value_error <= FLAGS_cost_gap_tolerance)) {
-    std::cerr << "verdict: V is off the trajectory optimum: median |V - J_opt| / J_opt = "
-              << f.median_value_error << " (--cost_gap_tolerance=" << FLAGS_cost_gap_tolerance
-              << ")\n";
-    code = kClosedLoopContradicts;
-  }
-  if (f.learned_worse_than_lqr > 0) {
-    std::cerr << "verdict: the learned closed loop does worse than the limited LQR controller "
-                 "from "
-              << f.learned_worse_than_lqr << " of " << f.verified << " starts\n";
-    code = kClosedLoopContradicts;
-  }
-  return code;
+  return ReportVerification("xtfc_verify " + saved.problem, report, options, n);
 }
 
-int Main() {
+int ToolMain() {
   return RunOnSavedModel(FLAGS_model, [](const auto& problem, const SavedModel& saved) {
     return VerifyModel(problem, saved);
   });
 }
 
 }  // namespace
-}  // namespace xtfc::driver
+}  // namespace xtfc::cli
 
 int main(int argc, char** argv) {
-  xtfc::driver::Init(
+  xtfc::cli::Init(
       "Checks a saved xtfc model against trajectory optimisation: J_opt, V, and the learned and "
       "LQR closed loops' costs at each start.\nUsage: xtfc_verify --model=model.json "
       "[--num_starts=44 | --starts=states.csv] [--output_dir=DIR]",
       &argc, &argv);
-  return xtfc::driver::Main();
+  return xtfc::cli::ToolMain();
 }

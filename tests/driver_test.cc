@@ -414,6 +414,40 @@ TEST_F(DriverTest, SavedModelReproducesTheDriver) {
   EXPECT_LE(max_u, 1e-9);
 }
 
+// The driver itself evaluates and verifies its saved models (cli::Main), as xtfc_eval and
+// xtfc_verify do, and refuses another problem's.
+TEST_F(DriverTest, DriverEvaluatesAndVerifiesItsSavedModel) {
+  const fs::path model = dir_ / "model.json";
+  ASSERT_EQ(Run(XTFC_NONLINEAR, "--mc_trajectories=0 --save_model=" + model.string()).code, 0);
+  std::ofstream(dir_ / "points.csv") << "0.5,-0.25\n-1,1\n";
+  const std::string points = " --points=" + (dir_ / "points.csv").string();
+  Result r = Run(XTFC_NONLINEAR, "--model=" + model.string() + points + " --out=" +
+                                     (dir_ / "driver.csv").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  r = Run(XTFC_EVAL, "--model=" + model.string() + points + " --out=" +
+                         (dir_ / "eval.csv").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(Slurp(dir_ / "driver.csv"), Slurp(dir_ / "eval.csv"));
+
+  r = Run(XTFC_NONLINEAR, "--model=" + model.string() + " --verify_starts=4 --output_dir=" +
+                              (dir_ / "verified").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(Slurp(dir_ / "verified" / "verification.json"));
+  EXPECT_EQ(j["verified"], 4);
+  EXPECT_LE(j["max_value_error"].get<double>(), 1e-6);
+
+  r = Run(XTFC_PENDULUM, "--model=" + model.string() + points);
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("--model: a model of the nonlinear problem, not of pendulum"),
+            std::string::npos) << r.err;
+  r = Run(XTFC_NONLINEAR, "--model=" + model.string());
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("--model: give --points or --verify_starts"), std::string::npos) << r.err;
+  r = Run(XTFC_NONLINEAR, points);
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("--points/--out: evaluate a saved model"), std::string::npos) << r.err;
+}
+
 TEST_F(DriverTest, EvalRejectsBadInput) {
   const fs::path model = dir_ / "model.json";
   ASSERT_EQ(Run(XTFC_DOUBLE_INTEGRATOR, "--mc_trajectories=0 --max_num_iterations=2 --save_model=" +

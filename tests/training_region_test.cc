@@ -73,25 +73,26 @@ TEST(TrainingRegion, GrowsAlongTrajectoriesThatLeave) {
   EXPECT_GT(summary.region_states_outside, 0);  // and it says the loop leaves the box
 }
 
-// Under the hard (clipped) limit the grown region is more than 200 features can fit: V and the
-// boundary's closed loop agree less, or the HJB residual on the domain itself grows more than
-// kRegionResidualGrowth allows (which one depends on the seeds; the driver test
-// PendulumClippedRegionRejected pins the second). The round is rejected and the domain's model
-// kept.
-TEST(TrainingRegion, RejectedWhereTheGrownFitFails) {
+// Under the hard (clipped) limit the domain's fit (200 features, lambda = 0) loses closed-loop
+// runs from the domain's boundary. A round that loses fewer is kept, whatever the gaps do: a lost
+// run is a controller that fails. (Where the grown fit fails on the domain itself the round is
+// rejected: the driver test PendulumClippedRegionRejected pins that rule.)
+TEST(TrainingRegion, KeptWhereItLosesFewerRuns) {
   Pendulum problem;  // clipped
   SolverOptions options = PendulumDriverOptions();
-  ValueModel grown_model, domain_model;
-  SolverSummary grown, domain;
-  ASSERT_TRUE(Solve(problem, options, &grown_model, &grown)) << grown.message;
-  EXPECT_EQ(grown.region_rounds, 1);
-  EXPECT_EQ(grown.region_points, 0);
-  EXPECT_EQ(grown.region_note.rfind("not grown: ", 0), 0u) << grown.region_note;
-  EXPECT_EQ(grown.training_upper, problem.domain.upper);
-  // It is the domain-only model, bit for bit.
-  options.region.type = TrainingRegion::kDomain;
-  ASSERT_TRUE(Solve(problem, options, &domain_model, &domain)) << domain.message;
-  EXPECT_EQ(grown_model.beta(), domain_model.beta());
+  options.region.rounds = 1;
+  ValueModel model;
+  SolverSummary domain, grown;
+  ASSERT_TRUE(Solve(problem, options, &model, &domain)) << domain.message;
+  EXPECT_EQ(domain.region_rounds, 1);
+  const int lost_on_domain = domain.region_diverged + domain.region_unsettled;
+  EXPECT_GT(lost_on_domain, 0);
+  options.region.rounds = 2;
+  ASSERT_TRUE(Solve(problem, options, &model, &grown)) << grown.message;
+  EXPECT_EQ(grown.region_rounds, 2) << grown.region_note;
+  EXPECT_EQ(grown.region_points, 1000);
+  EXPECT_LT(grown.region_diverged + grown.region_unsettled, lost_on_domain);
+  EXPECT_GT(grown.training_upper[1], problem.domain.upper[1]);
 }
 
 TEST(TrainingRegion, OptionsValidation) {

@@ -29,7 +29,7 @@
 #include <vector>
 
 #include "gflags/gflags.h"
-#include "problems/driver.h"
+#include "xtfc/cli.h"
 #include "problems/problem_flags.h"
 
 DEFINE_string(problem, "detumbling", "double_integrator, nonlinear, pendulum or detumbling "
@@ -45,7 +45,7 @@ void dsyrk_(const char* uplo, const char* trans, const int* n, const int* k, con
 void dpotrf_(const char* uplo, const int* n, double* a, const int* lda, int* info);
 }
 
-namespace xtfc::driver {
+namespace xtfc::cli {
 namespace {
 
 struct Measurement {
@@ -233,7 +233,7 @@ std::string Describe(const std::string& setting) {
   return Trim(setting).empty() ? "(defaults)" : Trim(setting);
 }
 
-int Main(const std::vector<int>& sizes_hidden, const std::vector<int>& sizes_points) {
+int BenchMain(const std::vector<int>& sizes_hidden, const std::vector<int>& sizes_points) {
   const std::string problems[] = {"double_integrator", "nonlinear", "pendulum", "detumbling"};
   if (std::find(std::begin(problems), std::end(problems), FLAGS_problem) == std::end(problems)) {
     return Fail("--problem: unknown value '" + FLAGS_problem +
@@ -330,13 +330,13 @@ int Main(const std::vector<int>& sizes_hidden, const std::vector<int>& sizes_poi
 }
 
 }  // namespace
-}  // namespace xtfc::driver
+}  // namespace xtfc::cli
 
 int main(int argc, char** argv) {
   std::vector<int> hidden = {1000}, points = {25000};
   std::string error;
-  if (!xtfc::driver::TakeList("num_hidden", &argc, argv, &hidden, &error) ||
-      !xtfc::driver::TakeList("num_points", &argc, argv, &points, &error)) {
+  if (!xtfc::cli::TakeList("num_hidden", &argc, argv, &hidden, &error) ||
+      !xtfc::cli::TakeList("num_points", &argc, argv, &points, &error)) {
     std::cerr << "error: " << error << "\n";
     return 1;
   }
@@ -346,10 +346,10 @@ int main(int argc, char** argv) {
     const std::string arg = argv[i];
     if (arg.rfind("--problem=", 0) == 0) problem = arg.substr(10);
   }
-  xtfc::driver::SetDriverDefaults(problem);
-  xtfc::driver::Init(
+  xtfc::cli::SetDriverDefaults(problem);
+  xtfc::cli::Init(
       "Compares solver settings on one xtfc problem at given sizes.\nUsage: xtfc_bench "
       "--problem=NAME --num_hidden=N1,N2 --num_points=M1,M2 --settings='a=b c=d; e=f'",
       &argc, &argv);
-  return xtfc::driver::Main(hidden, points);
+  return xtfc::cli::BenchMain(hidden, points);
 }

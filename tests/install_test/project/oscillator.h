@@ -9,6 +9,7 @@
 #include "xtfc/xtfc.h"
 
 struct Oscillator {
+  static constexpr const char* kName = "oscillator";  // in saved models (xtfc::cli::Main)
   static constexpr int kNumStates = 2;
   static constexpr int kNumControls = 1;
 

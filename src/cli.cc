@@ -1,8 +1,9 @@
-#include "problems/driver.h"
+#include "xtfc/cli.h"
 
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -18,7 +19,6 @@
 #include "gflags/gflags.h"
 #include "glog/logging.h"
 #include "nlohmann/json.hpp"
-#include "problems/problem_flags.h"
 
 namespace {
 // The flags' defaults are the library's: one source of truth.
@@ -149,11 +149,15 @@ DEFINE_double(cost_gap_tolerance, 1e-2,
               "Closed loop contradicts V (exit 5) when the median |J - V| / V over the closed-loop "
               "starts (and the verified starts) is above this.");
 // Outputs.
+DEFINE_string(model, "", "A saved model (a driver's --save_model): with --points, evaluate it; with "
+              "--verify_starts, verify it (drivers; xtfc_eval, xtfc_verify, xtfc_export).");
+DEFINE_string(points, "", "With --model: CSV file of states to evaluate, one per row (header optional).");
+DEFINE_string(out, "", "With --model and --points: output CSV (default: standard output).");
 DEFINE_string(output_dir, "", "Directory for summary.json, loss_history.csv, value_grid.csv, "
                               "trajectories.csv.");
 DEFINE_string(save_model, "", "Path of the trained model (JSON) for xtfc_eval.");
 
-namespace xtfc::driver {
+namespace xtfc::cli {
 namespace {
 
 std::string BadChoice(const char* flag, const std::string& value, const char* choices) {
@@ -207,38 +211,36 @@ nlohmann::json VectorJson(const Eigen::VectorXd& v) {
   return out;
 }
 
-// This program's flags, not gflags' or glog's own.
-std::vector<gflags::CommandLineFlagInfo> OwnFlags() {
+// The flags of this file (the solver's and the shared problem flags) and the problem's own
+// (parameters), not gflags', glog's or anything else the program links. gflags records the
+// __FILE__ of each definition, which for this file's flags is this __FILE__.
+std::vector<gflags::CommandLineFlagInfo> OwnFlags(const std::vector<std::string>& parameters) {
   std::vector<gflags::CommandLineFlagInfo> flags, own;
   gflags::GetAllFlags(&flags);
   for (const auto& flag : flags) {
-    if (flag.filename.find("problems/") != std::string::npos) own.push_back(flag);
+    if (flag.filename == __FILE__ ||
+        std::find(parameters.begin(), parameters.end(), flag.name) != parameters.end()) {
+      own.push_back(flag);
+    }
   }
   return own;
 }
 
-// The flags that define the problem (rather than how it is solved): what a saved model needs to
-// rebuild it.
-bool IsProblemFlag(const gflags::CommandLineFlagInfo& flag) {
-  static const char* const kCommon[] = {"domain_lower", "domain_upper", "control_weight",
-                                        "control_limit", "u_min", "u_max"};
-  for (const char* name : kCommon) {
-    if (flag.name == name) return true;
-  }
-  return flag.filename.find("problem_flags.cc") != std::string::npos;
-}
-
-std::map<std::string, std::string> FlagValues(bool problem_flags) {
+// How the model was trained: this file's flags but the problem's (SharedProblemParameters).
+std::map<std::string, std::string> TrainingSettings() {
+  const std::vector<std::string> shared = SharedProblemParameters();
   std::map<std::string, std::string> values;
-  for (const auto& flag : OwnFlags()) {
-    if (IsProblemFlag(flag) == problem_flags) values[flag.name] = flag.current_value;
+  for (const auto& flag : OwnFlags({})) {
+    if (std::find(shared.begin(), shared.end(), flag.name) == shared.end()) {
+      values[flag.name] = flag.current_value;
+    }
   }
   return values;
 }
 
-nlohmann::json Settings() {
+nlohmann::json Settings(const std::vector<std::string>& parameters) {
   nlohmann::json settings = nlohmann::json::object();
-  for (const auto& flag : OwnFlags()) {
+  for (const auto& flag : OwnFlags(parameters)) {
     if (flag.type == "bool") {
       settings[flag.name] = flag.current_value == "true";
     } else if (flag.type == "string") {
@@ -402,7 +404,7 @@ std::string SummaryJson(const RunRecord& r) {
   j["problem"] = r.problem;
   j["num_states"] = r.num_states;
   j["num_controls"] = r.num_controls;
-  j["settings"] = Settings();
+  j["settings"] = Settings(r.parameters);
   j["timing_s"] = {{"warm_start", s.warm_start_seconds},
                    {"policy_iteration", s.policy_iteration_seconds},
                    {"refine", s.refine_seconds},
@@ -679,17 +681,23 @@ std::string VerificationSummaryJson(const VerificationReport& report,
   return VerificationJson(report, options).dump(2) + "\n";
 }
 
-bool RestoreProblemFlags(const SavedModel& saved, std::string* error) {
+std::vector<std::string> SharedProblemParameters() {
+  return {"domain_lower", "domain_upper", "control_weight", "control_limit", "u_min", "u_max"};
+}
+
+bool RestoreParameters(const SavedModel& saved, const std::vector<std::string>& parameters,
+                       const std::vector<std::string>& tolerated, std::string* error) {
   // The problem is rebuilt through the drivers' own flags, as it was built for training. Only
   // the problem's declared parameters may be set: a model file is input, and setting any other
   // flag (--out, --points, --flagfile) would let it write or read files of its choosing.
-  const std::vector<std::string> own = ProblemParameters(saved.problem);
+  auto contains = [](const std::vector<std::string>& names, const std::string& name) {
+    return std::find(names.begin(), names.end(), name) != names.end();
+  };
   for (const auto& [name, value] : saved.problem_parameters) {
-    if (std::find(own.begin(), own.end(), name) == own.end()) {
+    if (!contains(parameters, name)) {
       gflags::CommandLineFlagInfo info;
-      // Models saved before parameters were per problem list every problem's, at defaults.
-      if (IsOtherProblemsParameter(saved.problem, name) &&
-          gflags::GetCommandLineFlagInfo(name.c_str(), &info) && info.default_value == value) {
+      if (contains(tolerated, name) && gflags::GetCommandLineFlagInfo(name.c_str(), &info) &&
+          info.default_value == value) {
         continue;
       }
       *error = "--model: '" + name + "' is not a parameter of the " + saved.problem + " problem";
@@ -702,6 +710,49 @@ bool RestoreProblemFlags(const SavedModel& saved, std::string* error) {
   }
   return true;
 }
+
+int ReportVerification(const std::string& title, const VerificationReport& report,
+                       const VerificationOptions& options, int num_states) {
+  const VerificationSummary& f = report.summary;
+  std::string error;
+  std::cout << std::setprecision(3) << title << ": " << f.starts
+            << " starts, " << f.seconds << " s\n"
+            << VerificationStatistics(f);
+  if (!FLAGS_output_dir.empty()) {
+    const std::string dir = FLAGS_output_dir + "/";
+    if (!WriteFilesAtomically(
+            {{dir + "verification.csv", VerificationCsv(report, num_states)},
+             {dir + "verification.json", VerificationSummaryJson(report, options)}},
+            &error)) {
+      return Fail("--output_dir: " + error);
+    }
+  }
+  int code = kSuccess;
+  if (f.optimizer_failures > 0) {
+    for (const StartVerification& v : report.starts) {
+      if (!v.optimizer_success || !v.optimizer_converged) {
+        std::cerr << "verdict: the trajectory optimiser did not converge from x0 = ["
+                  << v.x0.transpose() << "]: " << v.optimizer_message << "\n";
+      }
+    }
+    code = kSolveFailed;
+  }
+  if (f.verified > 0 && !(f.median_value_error <= FLAGS_cost_gap_tolerance)) {
+    std::cerr << "verdict: V is off the trajectory optimum: median |V - J_opt| / J_opt = "
+              << f.median_value_error << " (--cost_gap_tolerance=" << FLAGS_cost_gap_tolerance
+              << ")\n";
+    code = kClosedLoopContradicts;
+  }
+  if (f.learned_worse_than_lqr > 0) {
+    std::cerr << "verdict: the learned closed loop does worse than the limited LQR controller "
+                 "from "
+              << f.learned_worse_than_lqr << " of " << f.verified << " starts\n";
+    code = kClosedLoopContradicts;
+  }
+  return code;
+}
+
+SavedModelFlags GetSavedModelFlags() { return {FLAGS_model, FLAGS_points, FLAGS_out}; }
 
 int CountOutsideTrainingBox(const SavedModel& saved, const PointMatrix& states) {
   int outside = 0;
@@ -1087,32 +1138,53 @@ void SetDefault(const char* flag, const std::string& value) {
 }
 
 bool PrepareOutputs(std::string* error) {
-  if (!FLAGS_save_model.empty()) {
-    const std::string& path = FLAGS_save_model;
-    const size_t slash = path.find_last_of('/');
-    const std::string parent = slash == std::string::npos ? "." : path.substr(0, slash + 1);
-    struct stat info;
-    if (stat(path.c_str(), &info) == 0 && S_ISDIR(info.st_mode)) {
-      *error = "--save_model: " + path + " is a directory";
-      return false;
-    }
-    if (access(parent.c_str(), W_OK | X_OK) != 0) {
-      *error = "--save_model: cannot write in " + parent + ": " + std::strerror(errno);
-      return false;
-    }
-  }
-  if (FLAGS_output_dir.empty()) return true;
-  const std::string& dir = FLAGS_output_dir;
+  namespace fs = std::filesystem;
+  // Everything is checked before anything is created, so bad input leaves nothing behind; the
+  // output directory may hold --save_model's file.
   std::error_code code;
-  std::filesystem::create_directories(dir, code);  // like mkdir -p; fine if it exists
-  if (!std::filesystem::is_directory(dir)) {
-    *error = "--output_dir: cannot create the directory " + dir +
-             (code ? ": " + code.message() : std::string(": a file is in the way"));
-    return false;
+  const fs::path dir = FLAGS_output_dir;
+  if (!dir.empty()) {
+    if (fs::exists(dir, code) && !fs::is_directory(dir, code)) {
+      *error = "--output_dir: cannot create the directory " + FLAGS_output_dir +
+               ": a file is in the way";
+      return false;
+    }
+    fs::path existing = fs::absolute(dir, code);
+    while (!fs::exists(existing, code) && existing.has_parent_path() &&
+           existing.parent_path() != existing) {
+      existing = existing.parent_path();
+    }
+    if (!fs::is_directory(existing, code) || access(existing.c_str(), W_OK | X_OK) != 0) {
+      *error = "--output_dir: " +
+               (existing == fs::absolute(dir, code)
+                    ? FLAGS_output_dir + " is not writable"
+                    : "cannot create the directory " + FLAGS_output_dir + " in " +
+                          existing.string()) +
+               ": " + std::strerror(errno ? errno : EACCES);
+      return false;
+    }
   }
-  if (access(dir.c_str(), W_OK | X_OK) != 0) {
-    *error = "--output_dir: " + dir + " is not writable: " + std::strerror(errno);
-    return false;
+  if (!FLAGS_save_model.empty()) {
+    const fs::path path = FLAGS_save_model;
+    if (fs::is_directory(path, code)) {
+      *error = "--save_model: " + FLAGS_save_model + " is a directory";
+      return false;
+    }
+    const fs::path parent = path.has_parent_path() ? path.parent_path() : fs::path(".");
+    const bool in_output_dir =
+        !dir.empty() && fs::weakly_canonical(parent, code) == fs::weakly_canonical(dir, code);
+    if (!in_output_dir && access(parent.c_str(), W_OK | X_OK) != 0) {
+      *error = "--save_model: cannot write in " + parent.string() + "/: " + std::strerror(errno);
+      return false;
+    }
+  }
+  if (!dir.empty()) {
+    fs::create_directories(dir, code);  // like mkdir -p; fine if it exists
+    if (!fs::is_directory(dir)) {
+      *error = "--output_dir: cannot create the directory " + FLAGS_output_dir +
+               (code ? ": " + code.message() : std::string());
+      return false;
+    }
   }
   return true;
 }
@@ -1253,10 +1325,10 @@ int Report(const RunRecord& r) {
   if (!FLAGS_save_model.empty()) {
     SavedModel saved;
     saved.problem = r.problem;
-    for (const std::string& name : ProblemParameters(r.problem)) {
+    for (const std::string& name : r.parameters) {
       saved.problem_parameters[name] = gflags::GetCommandLineFlagInfoOrDie(name.c_str()).current_value;
     }
-    saved.training_settings = FlagValues(false);
+    saved.training_settings = TrainingSettings();
     saved.domain_lower = r.domain_lower;
     saved.domain_upper = r.domain_upper;
     saved.training_lower = s.training_lower;
@@ -1270,4 +1342,4 @@ int Report(const RunRecord& r) {
   return verdict.code;
 }
 
-}  // namespace xtfc::driver
+}  // namespace xtfc::cli

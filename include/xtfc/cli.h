@@ -1,0 +1,498 @@
+// The command-line layer: a whole driver for any problem, the paper's or a user's, from one call.
+//
+//   int main(int argc, char** argv) { return xtfc::cli::Main<MyProblem>(argc, argv); }
+//
+// Main (at the end) builds the problem from the flags (ApplyProblemFlags for the flags every
+// problem has, after its own), and solves it with Run; with --model it evaluates or verifies a
+// saved model of the same problem instead. Run owns the solver flags, named as Ceres names them,
+// validates every flag before any work, solves, validates the result on held-out points, prints
+// a one-screen summary and, with --output_dir, writes summary.json, loss_history.csv and
+// value_grid.csv, each through a temporary file renamed into place only after everything worked.
+// With --x0 / --mc_trajectories it also simulates the closed loop under the learned, LQR and
+// (where known) exact policies (trajectories.csv), with --verify_starts it checks V and the closed
+// loop against trajectory optimisation, and --save_model writes the trained model.
+//
+// Link xtfc::cli (it brings gflags; the flags are defined in src/cli.cc).
+//
+// Exit codes: 0 success; 1 bad input (flags, problem, output directory); 2 the solve failed;
+// 3 the result is not the stabilising solution of the HJB (a wrong branch); 5 the learned closed
+// loop contradicts V (median |J - V| / V over --cost_gap_tolerance) or costs more than the
+// limited LQR controller; 4 a loose fit (rms HJB residual over --fit_tolerance of the rms
+// running cost) or a refinement that did not converge. With several, the first in the order
+// 3, 5, 4; outputs are written in every one of them.
+
+#ifndef XTFC_CLI_H_
+#define XTFC_CLI_H_
+
+#include <unistd.h>
+
+#include <charconv>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <functional>
+#include <type_traits>
+#include <fstream>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "gflags/gflags.h"
+#include "glog/logging.h"
+#include "xtfc/xtfc.h"
+
+namespace xtfc::cli {
+
+enum ExitCode {
+  kSuccess = 0,
+  kBadInput = 1,
+  kSolveFailed = 2,
+  kNotStabilising = 3,
+  kLooseFit = 4,
+  kClosedLoopContradicts = 5,
+};
+
+// Parses the command line (gflags) and starts glog. Unknown flags exit with a message.
+void Init(const char* usage, int* argc, char*** argv);
+
+// Prints "error: <message>" on stderr and returns kBadInput.
+int Fail(const std::string& message);
+
+// Writes text to path through a temporary file renamed into place: a failure leaves no file.
+bool WriteFileAtomically(const std::string& path, const std::string& text, std::string* error);
+// The same for several (path, text) files: every temporary first, then the renames.
+bool WriteFilesAtomically(const std::vector<std::pair<std::string, std::string>>& files,
+                          std::string* error);
+
+// Comma-separated doubles; false with a reason on malformed input.
+bool ParseList(const std::string& text, std::vector<double>* values, std::string* error);
+
+// The value of --flag as exactly `size` numbers (one value is repeated when broadcast is true);
+// false with "--flag: reason".
+bool ParseVectorFlag(const char* flag, const std::string& text, int size, bool broadcast,
+                     Eigen::VectorXd* values, std::string* error);
+
+// Reads states (one per row, n comma-separated columns, an optional header) from path; names gets
+// the header's names or x1..xn. Errors name --flag.
+bool ReadStates(const char* flag, const std::string& path, int n, PointMatrix* states,
+                std::vector<std::string>* names, std::string* error);
+
+// The same a chunk at a time, for files larger than memory: Next gives up to max_rows states
+// (0 at the end of the file) and fails on the first bad line with ReadStates' message.
+class StateReader {
+ public:
+  bool Open(const char* flag, const std::string& path, int num_states, std::string* error);
+  bool Next(int max_rows, PointMatrix* chunk, std::string* error);
+  // Known once the first chunk is read.
+  const std::vector<std::string>& names() const { return names_; }
+  int64_t rows() const { return rows_; }
+
+ private:
+  std::ifstream in_;
+  std::string prefix_, path_;
+  int n_ = 0;
+  int64_t rows_ = 0;
+  int64_t line_number_ = 0;
+  std::vector<std::string> names_;
+};
+
+// The flags every problem has: --domain_lower/--domain_upper, --control_weight, --control_limit,
+// --u_min/--u_max (ApplyProblemFlags).
+std::vector<std::string> SharedProblemParameters();
+
+// Sets the flags named in parameters to the values saved with a model, so that the problem it
+// was trained on is rebuilt from them. Any other name in the file is an error, except one in
+// tolerated at its flag's default (older files list more).
+bool RestoreParameters(const SavedModel& saved, const std::vector<std::string>& parameters,
+                       const std::vector<std::string>& tolerated, std::string* error);
+
+// The statistics of a verification, four indented lines for a human summary.
+std::string VerificationStatistics(const VerificationSummary& summary);
+// Per start (verification.csv) and summarised (JSON) outcomes of a verification.
+std::string VerificationCsv(const VerificationReport& report, int num_states);
+std::string VerificationSummaryJson(const VerificationReport& report,
+                                    const VerificationOptions& options);
+
+// Warns on stderr how many states lie outside the model's training box; returns that count.
+int WarnOutsideTrainingBox(const SavedModel& saved, const PointMatrix& states);
+int CountOutsideTrainingBox(const SavedModel& saved, const PointMatrix& states);
+void WarnOutsideTrainingBox(int64_t outside, int64_t total);
+
+// Lower-cased copy, for Ceres' upper-case enum names.
+std::string Lower(std::string s);
+
+// The flags every problem shares, without a problem type: --domain_lower/--domain_upper,
+// --control_weight, --control_limit, --u_min/--u_max. Each output is left untouched when its
+// flag is not set.
+bool ParseProblemFlags(int num_states, int num_controls, Eigen::VectorXd* lower,
+                       Eigen::VectorXd* upper, Eigen::MatrixXd* control_weight,
+                       ControlLimitType* limit_type, Eigen::VectorXd* u_min,
+                       Eigen::VectorXd* u_max, std::string* error);
+
+template <typename Problem>
+bool ApplyProblemFlags(Problem* problem, std::string* error) {
+  constexpr int n = Problem::kNumStates;
+  constexpr int m = Problem::kNumControls;
+  Eigen::VectorXd lower = problem->domain.lower;
+  Eigen::VectorXd upper = problem->domain.upper;
+  Eigen::MatrixXd r = problem->control_weight;
+  ControlLimits<m> limits = GetControlLimits(*problem);
+  Eigen::VectorXd u_min = limits.lower;
+  Eigen::VectorXd u_max = limits.upper;
+  if (!ParseProblemFlags(n, m, &lower, &upper, &r, &limits.type, &u_min, &u_max, error)) {
+    return false;
+  }
+  problem->domain.lower = lower;
+  problem->domain.upper = upper;
+  problem->control_weight = r;
+  limits.lower = u_min;
+  limits.upper = u_max;
+  if constexpr (internal::HasControlLimits<Problem>::value) {
+    problem->control_limits = limits;
+  } else if (limits.type != ControlLimitType::kNone) {
+    *error = "--control_limit: this problem has no control limits";
+    return false;
+  }
+  if (!ValidateProblem(*problem, error)) return false;
+  return true;
+}
+
+// Everything the non-template part needs to report a run.
+struct RunRecord {
+  std::string problem;
+  std::vector<std::string> parameters;  // the flags that define the problem, saved with the model
+  int num_states = 0;
+  int num_controls = 0;
+  Eigen::VectorXd domain_lower;
+  Eigen::VectorXd domain_upper;
+  SolverOptions options;
+  SimulationOptions simulation;
+  SolverSummary summary;
+  ValueModel model;
+  ValidationReport validation;
+  StabilityReport stability;
+  PointMatrix validation_points;
+  Eigen::MatrixXd validation_values;  // Validate()'s per-point columns
+  PointMatrix starts;                 // closed-loop starts: --x0, then the Monte Carlo ones
+  MonteCarloResult closed_loop;
+  SublevelReport sublevel;            // inside the domain, judged on validation_points
+  double validation_state_cost_rms = 0;  // rms r(x) on validation_points: the residual's scale
+  // Against trajectory optimisation (--verify_starts > 0).
+  VerificationOptions verify_options;
+  PointMatrix verify_starts;
+  VerificationReport verification;
+};
+
+// Flags to options; false with "--flag: reason".
+bool OptionsFromFlags(SolverOptions* options, std::string* error);
+bool SimulationFromFlags(SimulationOptions* options, std::string* error);
+// --verify_* flags; starts gets --verify_starts points spread over the domain (corners first),
+// none when it is 0.
+bool VerificationFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
+                           VerificationOptions* options, PointMatrix* starts, std::string* error);
+// --x0 (default 0.9 times the domain's upper corner) and --mc_trajectories seeded uniform
+// starts in the domain.
+bool StartsFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
+                     PointMatrix* starts, std::string* error);
+// Creates --output_dir if needed and checks it and --save_model's directory are writable
+// (before any work is done).
+bool PrepareOutputs(std::string* error);
+// Human summary on stdout; files under --output_dir and --save_model. Returns the exit code.
+int Report(const RunRecord& record);
+// Sets a flag's default before Init parses the command line: a driver's own defaults.
+void SetDefault(const char* flag, const std::string& value);
+
+// own_parameters: the problem's own flags, next to the shared ones; the saved model records them.
+template <typename Problem>
+int Run(const std::string& name, const Problem& problem,
+        const std::vector<std::string>& own_parameters = {}) {
+  RunRecord record;
+  record.problem = name;
+  record.parameters = own_parameters;
+  for (const std::string& shared : SharedProblemParameters()) record.parameters.push_back(shared);
+  record.num_states = Problem::kNumStates;
+  record.num_controls = Problem::kNumControls;
+  record.domain_lower = problem.domain.lower;
+  record.domain_upper = problem.domain.upper;
+  std::string error;
+  if (!ValidateProblem(problem, &error)) return Fail(error);
+  if (!OptionsFromFlags(&record.options, &error)) return Fail(error);
+  if (!SimulationFromFlags(&record.simulation, &error)) return Fail(error);
+  if (!StartsFromFlags(record.domain_lower, record.domain_upper, &record.starts, &error)) {
+    return Fail(error);
+  }
+  if (!VerificationFromFlags(record.domain_lower, record.domain_upper, &record.verify_options,
+                             &record.verify_starts, &error)) {
+    return Fail(error);
+  }
+  if (!PrepareOutputs(&error)) return Fail(error);
+
+  if (!Solve(problem, record.options, &record.model, &record.summary)) {
+    std::cerr << "error: " << record.summary.message << "\n";
+    return kSolveFailed;
+  }
+  record.validation_points = ValidationPoints(record.domain_lower, record.domain_upper,
+                                              record.options.model.seed);
+  record.validation =
+      Validate(problem, record.model, record.validation_points, &record.validation_values);
+  double sum = 0;
+  for (int i = 0; i < record.validation_points.rows(); ++i) {
+    const double r = problem.StateCost(record.validation_points.row(i).data());
+    sum += r * r;
+  }
+  record.validation_state_cost_rms =
+      std::sqrt(sum / std::max<Eigen::Index>(1, record.validation_points.rows()));
+  record.stability = CheckStability(problem, record.model);
+  record.closed_loop = RunMonteCarlo(problem, record.model, record.starts, record.simulation);
+  // Inside the domain: the training box of a trajectory region also holds corners no collocation
+  // point reached, where V extrapolates.
+  record.sublevel = SublevelSet(problem, record.model, record.domain_lower, record.domain_upper,
+                                record.validation_points);
+  if (record.verify_starts.rows() > 0) {
+    record.verification =
+        Verify(problem, record.model, record.verify_starts, record.verify_options);
+  }
+  return Report(record);
+}
+
+
+// The outcome of a verification (Verify) on stdout under title, verification.csv and .json under
+// --output_dir, and its exit code: kSolveFailed where the optimiser failed at some start,
+// kClosedLoopContradicts where V is off the optimum (median over --cost_gap_tolerance) or the
+// learned closed loop does worse than the limited LQR somewhere, else kSuccess.
+int ReportVerification(const std::string& title, const VerificationReport& report,
+                       const VerificationOptions& options, int num_states);
+
+// --model, --points and --out: a saved model and what to do with it (Main, xtfc_eval).
+struct SavedModelFlags {
+  std::string model;
+  std::string points;
+  std::string out;
+};
+SavedModelFlags GetSavedModelFlags();
+
+// V, grad V and u of a saved model at each state of the CSV file points, as CSV on out_path
+// (standard output when empty): the state columns (the input's names, or x1..xn), then V,
+// dV_dx1..dV_dxn and u1..um, each number in the shortest form that reads back to the same double.
+// Streamed in chunks through Policy::EvaluateBatch, so the file's size is not bounded by memory;
+// out_path is written next to its final name and renamed into place once every row is done.
+template <typename Problem>
+int EvaluateModel(const Problem& problem, const SavedModel& saved, const std::string& points,
+                  const std::string& out_path) {
+  constexpr int n = Problem::kNumStates;
+  constexpr int m = Problem::kNumControls;
+  std::string error;
+  StateReader reader;
+  if (!reader.Open("points", points, n, &error)) return Fail(error);
+  // --out is written next to its final name and renamed into place once every row is done, so
+  // a bad line leaves no file; standard output streams.
+  const std::string temporary =
+      out_path.empty() ? "" : out_path + ".tmp-" + std::to_string(getpid());
+  std::ofstream file;
+  if (!temporary.empty()) {
+    file.open(temporary, std::ios::binary | std::ios::trunc);
+    if (!file) return Fail("--out: cannot write " + out_path);
+  }
+  std::ostream& out = temporary.empty() ? std::cout : file;
+  auto fail = [&](const std::string& message) {
+    if (!temporary.empty()) {
+      file.close();
+      std::remove(temporary.c_str());
+    }
+    return Fail(message);
+  };
+
+  const Policy<Problem> policy(problem, saved.model);
+  // Rows per batch: large enough for the batch evaluation's matrix products, small enough that
+  // memory does not grow with the file.
+  constexpr int kChunk = 4096;
+  PointMatrix states;
+  Eigen::VectorXd values;
+  Eigen::MatrixXd controls, gradients;
+  std::string text;
+  char number[32];
+  auto put = [&](double value) {
+    // Shortest representation that reads back to the same double.
+    const std::to_chars_result r = std::to_chars(number, number + sizeof(number), value);
+    text.append(number, r.ptr);
+  };
+  int64_t outside = 0;
+  for (bool first = true;; first = false) {
+    if (!reader.Next(kChunk, &states, &error)) return fail(error);
+    if (first) {
+      for (const std::string& name : reader.names()) text += name + ",";
+      text += "V";
+      for (int i = 0; i < n; ++i) text += ",dV_dx" + std::to_string(i + 1);
+      for (int k = 0; k < m; ++k) text += ",u" + std::to_string(k + 1);
+      text += "\n";
+    }
+    if (states.rows() == 0) break;
+    outside += CountOutsideTrainingBox(saved, states);
+    policy.EvaluateBatch(states.transpose(), &values, &controls, &gradients);
+    if (!values.allFinite() || !controls.allFinite() || !gradients.allFinite()) {
+      int r = 0;
+      while (std::isfinite(values[r]) && controls.col(r).allFinite() &&
+             gradients.col(r).allFinite()) {
+        ++r;
+      }
+      return fail("--model: V or u is not finite at the state (" +
+                  std::to_string(states(r, 0)) + (n > 1 ? ", ..." : "") + ") of --points, row " +
+                  std::to_string(reader.rows() - states.rows() + r + 1));
+    }
+    for (int r = 0; r < states.rows(); ++r) {
+      for (int i = 0; i < n; ++i) {
+        put(states(r, i));
+        text += ',';
+      }
+      put(values[r]);
+      for (int i = 0; i < n; ++i) {
+        text += ',';
+        put(gradients(i, r));
+      }
+      for (int k = 0; k < m; ++k) {
+        text += ',';
+        put(controls(k, r));
+      }
+      text += '\n';
+    }
+    out << text;
+    text.clear();
+    if (!out) return fail(temporary.empty() ? "cannot write to standard output"
+                                            : "--out: cannot write " + out_path);
+  }
+  out << text;
+  WarnOutsideTrainingBox(outside, reader.rows());
+  if (temporary.empty()) {
+    out.flush();
+    return out ? kSuccess : Fail("cannot write to standard output");
+  }
+  file.close();
+  if (!file || std::rename(temporary.c_str(), out_path.c_str()) != 0) {
+    std::remove(temporary.c_str());
+    return Fail("--out: cannot write " + out_path);
+  }
+  return kSuccess;
+}
+
+
+// Rebuilds the problem a model was saved from: restores its parameters (RestoreParameters), calls
+// build(problem, error) and checks the file's shapes against the problem type.
+template <typename Problem, typename Build>
+bool ProblemFromSavedModel(const SavedModel& saved, const std::vector<std::string>& parameters,
+                           const std::vector<std::string>& tolerated, Build&& build,
+                           Problem* problem, std::string* error) {
+  constexpr int n = Problem::kNumStates;
+  constexpr int m = Problem::kNumControls;
+  if (!RestoreParameters(saved, parameters, tolerated, error)) return false;
+  if (!build(problem, error)) {
+    *error = "--model: its problem parameters: " + *error;
+    return false;
+  }
+  if (saved.model.num_states() != n || saved.num_controls != m) {
+    *error = "--model: " + saved.problem + " has " + std::to_string(n) + " states and " +
+             std::to_string(m) + " controls, the file " +
+             std::to_string(saved.model.num_states()) + " and " +
+             std::to_string(saved.num_controls);
+    return false;
+  }
+  return true;
+}
+
+// True when Problem has a static kName.
+template <typename Problem, typename = void>
+struct HasProblemName : std::false_type {};
+template <typename Problem>
+struct HasProblemName<Problem, std::void_t<decltype(Problem::kName)>> : std::true_type {};
+
+// How Main meets a problem. Every field has a default: a problem struct with a
+// `static constexpr const char* kName` needs none of them.
+template <typename Problem>
+struct ProblemCli {
+  std::string name;   // in saved models and messages (default: Problem::kName)
+  std::string usage;  // the --help text (default: one line naming the problem)
+  // The problem's own flags, defined by the user's program; the saved model records them next
+  // to the shared ones (SharedProblemParameters), and a model file can set nothing else.
+  std::vector<std::string> own_parameters;
+  // Names an older model file may carry at their flags' defaults.
+  std::vector<std::string> tolerated;
+  // Called before the command line is parsed: the program's own flag defaults (SetDefault).
+  std::function<void()> set_defaults;
+  // Builds the problem from the flags (its own, then ApplyProblemFlags for the shared ones);
+  // false with "--flag: reason". Default: ApplyProblemFlags on Problem().
+  std::function<bool(Problem*, std::string*)> build;
+};
+
+// A whole driver for Problem, as the paper's problems have:
+//   - no --model: solve (Run): flags in, Solve, validation, the closed loop, --verify_starts,
+//     summary.json and the CSVs under --output_dir, --save_model;
+//   - --model=M --points=P [--out=O]: V, grad V and u of a saved model of this problem at each
+//     state of P (EvaluateModel);
+//   - --model=M --verify_starts=N: the saved model against trajectory optimisation at N starts
+//     spread over its domain (ReportVerification).
+// Returns the exit code (see ExitCode).
+//
+//   int main(int argc, char** argv) { return xtfc::cli::Main<MyProblem>(argc, argv); }
+template <typename Problem>
+int Main(int argc, char** argv, ProblemCli<Problem> cli = {}) {
+  if constexpr (HasProblemName<Problem>::value) {
+    if (cli.name.empty()) cli.name = Problem::kName;
+  }
+  // A programming error of the caller's main, not bad input.
+  CHECK(!cli.name.empty()) << "xtfc::cli::Main: give the problem a static constexpr const char* "
+                              "kName, or set ProblemCli::name";
+  if (cli.usage.empty()) {
+    cli.usage = "Learns the optimal feedback controller of the " + cli.name +
+                " problem from the HJB equation with X-TFC and Ceres.\nUsage: " + argv[0] +
+                " [flags] | --model=M --points=P [--out=O] | --model=M --verify_starts=N";
+  }
+  if (!cli.build) {
+    cli.build = [](Problem* problem, std::string* error) {
+      return ApplyProblemFlags(problem, error);
+    };
+  }
+  for (const std::string& parameter : cli.own_parameters) {
+    gflags::CommandLineFlagInfo info;
+    CHECK(gflags::GetCommandLineFlagInfo(parameter.c_str(), &info))
+        << "xtfc::cli::Main: own parameter '" << parameter << "' is not a defined flag";
+  }
+  if (cli.set_defaults) cli.set_defaults();
+  Init(cli.usage.c_str(), &argc, &argv);
+  std::vector<std::string> parameters = cli.own_parameters;
+  for (const std::string& shared : SharedProblemParameters()) parameters.push_back(shared);
+  const SavedModelFlags flags = GetSavedModelFlags();
+  std::string error;
+  if (flags.model.empty()) {
+    if (!flags.points.empty() || !flags.out.empty()) {
+      return Fail("--points/--out: evaluate a saved model, given with --model");
+    }
+    Problem problem;
+    if (!cli.build(&problem, &error)) return Fail(error);
+    return Run(cli.name, problem, cli.own_parameters);
+  }
+  SavedModel saved;
+  if (!LoadModel(flags.model, &saved, &error)) return Fail("--model: " + error);
+  if (saved.problem != cli.name) {
+    return Fail("--model: a model of the " + saved.problem + " problem, not of " + cli.name);
+  }
+  Problem problem;
+  if (!ProblemFromSavedModel(saved, parameters, cli.tolerated, cli.build, &problem, &error)) {
+    return Fail(error);
+  }
+  if (!flags.points.empty()) return EvaluateModel(problem, saved, flags.points, flags.out);
+  VerificationOptions options;
+  PointMatrix starts;
+  if (!VerificationFromFlags(saved.domain_lower, saved.domain_upper, &options, &starts,
+                             &error)) {
+    return Fail(error);
+  }
+  if (starts.rows() == 0) return Fail("--model: give --points or --verify_starts");
+  if (!PrepareOutputs(&error)) return Fail(error);
+  WarnOutsideTrainingBox(saved, starts);
+  const VerificationReport report = Verify(problem, saved.model, starts, options);
+  return ReportVerification(cli.name, report, options, Problem::kNumStates);
+}
+
+}  // namespace xtfc::cli
+
+#endif  // XTFC_CLI_H_
