@@ -115,14 +115,12 @@ void SetDriverDefaults(const std::string& problem) {
   } else if (problem == "detumbling") {
     // Body rates decay with time constant ~J / k ~ 20 s: 200 s brings |x| from 1.7 below 1e-3.
     SetDefault("horizon", "200");
-    // 3-D needs more neurons and points than the 2-D problems: 300 x 2000 reaches
-    // max |V - V*| / max |V*| ~ 2e-8 in under a second (100 neurons stall near 1e-5).
+    // 3-D needs more neurons and points than the 2-D problems (README, "Problems 3 and 4").
     SetDefault("num_hidden", "300");
     SetDefault("num_points", "2000");
     // From the LQR start (exact here when Q R = k^2 I) the whitened Jacobian stays close to
-    // orthonormal, so CGNR needs few products: 0.21-0.28 s in total against 0.33 s for the
-    // normal equations at 300 x 2000, and 0.54 s (0.87 s when CG reaches its cap) against 1.85 s
-    // per LM iteration at the paper's 1000 x 25000.
+    // orthonormal, so CGNR needs few products and beats the normal equations at every size
+    // measured (README, "Spacecraft detumbling at the paper's size").
     SetDefault("linear_solver", "cgnr");
   }
 }

@@ -60,7 +60,10 @@ DEFINE_bool(whiten, kDefaults.whiten, "Refine in whitened coordinates beta = S^-
 DEFINE_double(whitening_floor, kDefaults.whitening_floor,
               "With --linear_solver=cgnr, the damping floor of the whitening relative to unit "
               "columns, in [0, 1): Jacobian directions below sqrt of it are damped in gamma "
-              "(0: the policy-iteration floor, --min_lm_diagonal). Direct solvers ignore it.");
+              "(0: the policy-iteration floor, --damping_floor). Direct solvers ignore it.");
+DEFINE_double(damping_floor, kDefaults.damping_floor,
+              "Damping of the policy-iteration steps and the whitening relative to unit columns, "
+              "in [0, 1) (the refinement's LM damping is --min_lm_diagonal/--max_lm_diagonal).");
 DEFINE_string(minimizer, "trust_region", "Ceres minimizer: trust_region or line_search.");
 DEFINE_string(trust_region_strategy, "levenberg_marquardt",
               "Ceres trust region strategy: levenberg_marquardt or dogleg.");
@@ -337,7 +340,7 @@ Verdict Judge(const RunRecord& r) {
   const std::vector<IterationRecord>& h = r.summary.history;
   const bool still_falling =
       h.size() < 3 || h[h.size() - 3].cost - h.back().cost > FLAGS_stall_tolerance * h[h.size() - 3].cost;
-  if (r.summary.refined && r.summary.ceres.termination_type == ceres::NO_CONVERGENCE &&
+  if (r.summary.outcome == SolveOutcome::kNotConverged &&
       still_falling) {
     add(kLooseFit, text("the refinement did not converge in ", r.summary.iterations,
                         " iterations (cost ", r.summary.initial_cost, " -> ",
@@ -420,6 +423,8 @@ std::string SummaryJson(const RunRecord& r) {
       {"termination", ran_ceres ? Lower(ceres::TerminationTypeToString(s.ceres.termination_type))
                       : r.options.ceres.max_num_iterations > 0 ? "converged_before_refinement"
                                                                : "no_refinement"},
+      {"outcome", SolveOutcomeToString(s.outcome)},
+      {"policy_iteration_rejected", s.policy_iteration_rejected},
       {"message", s.ceres.message},
       {"refinement_note", s.refinement_note},
       {"minimizer", Lower(ceres::MinimizerTypeToString(r.options.ceres.minimizer_type))},
@@ -1042,6 +1047,7 @@ bool OptionsFromFlags(SolverOptions* options, std::string* error) {
   c.initial_trust_region_radius = FLAGS_initial_trust_region_radius;
   c.num_threads = FLAGS_num_threads;
   c.min_lm_diagonal = FLAGS_min_lm_diagonal;
+  options->damping_floor = FLAGS_damping_floor;
   c.max_lm_diagonal = FLAGS_max_lm_diagonal;
   c.minimizer_progress_to_stdout = FLAGS_progress || VLOG_IS_ON(1);
   if (c.minimizer_progress_to_stdout) c.logging_type = ceres::PER_MINIMIZER_ITERATION;
@@ -1219,7 +1225,7 @@ int Report(const RunRecord& r) {
         << s.iterations << " iterations (" << method << ", "
         << JacobianTypeToString(o.jacobian) << " Jacobian)\n"
         << "  cost               " << s.initial_cost << " -> " << s.final_cost << " ("
-        << Lower(ceres::TerminationTypeToString(s.ceres.termination_type)) << ")\n";
+        << SolveOutcomeToString(s.outcome) << ")\n";
     if (!s.refinement_note.empty()) out << "  note               " << s.refinement_note << "\n";
     // Where Ceres' time went (linear solver, residuals, Jacobians), for comparing settings.
     VLOG(1) << s.ceres.FullReport();

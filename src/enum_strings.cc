@@ -45,7 +45,20 @@ const std::pair<const char*, WarmStart> kWarmStarts[] = {
     {"lqr", WarmStart::kLqr},
 };
 
+const std::pair<const char*, SolveOutcome> kSolveOutcomes[] = {
+    {"failed", SolveOutcome::kFailed},
+    {"converged", SolveOutcome::kConverged},
+    {"converged_before_refinement", SolveOutcome::kConvergedBeforeRefinement},
+    {"kept_last_accepted_point", SolveOutcome::kKeptLastAcceptedPoint},
+    {"not_converged", SolveOutcome::kNotConverged},
+    {"not_refined", SolveOutcome::kNotRefined},
+};
+
 }  // namespace
+
+const char* SolveOutcomeToString(SolveOutcome value) {
+  return internal::NameOf(value, kSolveOutcomes);
+}
 
 bool StringToActivation(std::string value, Activation* out) {
   return internal::LookUp(std::move(value), kActivations, out);

@@ -15,57 +15,50 @@ void dgels_(const char* trans, const int* m, const int* n, const int* nrhs, doub
 namespace xtfc {
 
 SolverOptions::SolverOptions() {
+  // Why each differs from Ceres' own; the measurements behind them are in the README ("Where
+  // the time goes", "Why Gauss-Newton reaches 1e-12 here").
   ceres.minimizer_type = ceres::TRUST_REGION;
   ceres.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
   // With the refinement whitened (SolverOptions::whiten) the normal equations keep their
   // accuracy (they square the whitened Jacobian's condition, near 1, not the raw ~1e12), and
-  // forming them costs half a QR's flops: on the pendulum (200 x 2000) an LM iteration took 4.7
-  // ms against 12 ms for DENSE_QR, with the same residual. At 1000 neurons x 25000 points CGNR
-  // is faster still (see the README's tables), but far from a good start the whitening goes
-  // stale and every step runs CG to its cap (pendulum: 30 LM iterations ending at 11x the cost),
-  // so it is not the default.
+  // forming them costs half a QR's flops. CGNR is faster still at large sizes, but far from a
+  // good start the whitening goes stale and every step runs CG to its cap, so it is not the
+  // default.
   ceres.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
   // For CGNR: Jacobi preconditioning would, with beta one parameter block, form the whole N x N
   // J^T J in Ceres' scalar loops; whitening already is the preconditioner.
   ceres.preconditioner_type = ceres::IDENTITY;
-  // Near-exact Gauss-Newton steps from CGNR. Before the whitening floor, at 1000 x 25000, eta =
-  // 1e-6 left every LM step 1e4 short of the Gauss-Newton decrease, 1e-10 took 20 CG iterations
-  // and 1e-14 24. With the floor, CG converges in 2-3 products or runs to the cap below, for any
-  // eta up to 1e-4 (measured), so the tight value costs nothing.
+  // Near-exact Gauss-Newton steps from CGNR. With the whitening floor CG converges in a few
+  // products or runs to the cap below, whatever eta, so the tight value costs nothing.
   ceres.eta = 1e-10;
-  // With the whitening floor (SolverOptions::whitening_floor) a CGNR step converges in ~3 CG
+  // With the whitening floor (SolverOptions::whitening_floor) a CGNR step converges in a few CG
   // iterations while the residual has parts in the resolved directions; once it sits in the
-  // floor-damped band, CG creeps (500 iterations, 13 s at 1000 x 25000, for one step). A capped
-  // step still gets most of that step's decrease, and the next LM iteration, with a fresh
-  // Jacobian, makes better use of the time than the rest of the CG run would. At 1000 x 25000
-  // caps of 5, 10 and 20 lowered the cost equally fast per second (0.6 decades/s); 400 neurons
-  // need 12 products to finish their step; at 15 a capped LM iteration stays under 3x the dense
-  // algebra of a Gauss-Newton step (0.86 s against 0.29 s).
+  // floor-damped band, CG creeps. A capped step still gets most of that step's decrease, and the
+  // next LM iteration, with a fresh Jacobian, makes better use of the time than the rest of the
+  // CG run would; at this cap an LM iteration stays within a few Gauss-Newton steps' algebra.
   ceres.max_linear_solver_iterations = 15;
-  // The cost keeps falling slowly for ever on these ill-conditioned problems; past ~30
-  // iterations the validation error no longer moves.
+  // The cost keeps falling slowly for ever on these ill-conditioned problems, past the point
+  // where the validation error moves.
   ceres.max_num_iterations = 30;
-  // Ceres' defaults (1e-6, 1e-10, 1e-8) stop at the accuracy of a photo-reconstruction; an HJB
-  // residual near double precision needs all three tight. function_tolerance is relative.
+  // Ceres' defaults stop at the accuracy of a photo-reconstruction; an HJB residual near double
+  // precision needs all three tight. function_tolerance is relative.
   ceres.function_tolerance = 1e-15;
   ceres.gradient_tolerance = 1e-20;
   ceres.parameter_tolerance = 1e-14;
   // Ceres' own 1e4. From the LQR warm start the Gauss-Newton step is nearly exact; a small
-  // radius (1e-2) damps the first steps so much that 30 iterations end 100x less accurate.
+  // radius damps the first steps so much that the iterations end far less accurate.
   ceres.initial_trust_region_radius = 1e4;
   // The random-feature Jacobian is numerically rank deficient (condition ~1e12 after Jacobi
   // scaling) and V* sits in its small singular directions: any damping above ~1e-20 of the
-  // unit diagonal caps max |V - V*| near 1e-8 (Ceres' 1e-6 floor, and dogleg's fixed mu = 1e-8
-  // times it, were measured doing so). Clamping the diagonal to 1e-32 makes LM and dogleg take
+  // unit diagonal caps max |V - V*| near 1e-8 (Ceres' 1e-6 floor does, and so does dogleg's
+  // fixed mu = 1e-8 times it). Clamping the diagonal to 1e-32 makes LM and dogleg take
   // Gauss-Newton steps, safeguarded still by the trust region's accept/reject test: each
   // rejection divides the radius by 2, 4, 8, ..., so the damping 1e-32 / radius reaches the
   // Jacobian's unit scale after ~15 rejections and overwhelms it after ~18.
   ceres.min_lm_diagonal = 1e-32;
   ceres.max_lm_diagonal = 1e-32;
-  // Ceres' own 1e-32 ended the solve at that 15th rejection, just before the damping could act:
-  // from the quadratic warm start without policy iteration LM never moved (detumbling: cost 0.63
-  // after 15 rejected steps). At 1e-50 it converges (300 x 2000 with DENSE_NORMAL_CHOLESKY: 60
-  // iterations, max abs(V - V*) 1.8e-8).
+  // Ceres' own 1e-32 ends the solve at that 15th rejection, just before the damping can act, so
+  // from a poor start LM never moves; 1e-50 leaves it room.
   ceres.min_trust_region_radius = 1e-50;
   ceres.logging_type = ceres::SILENT;
   ceres.num_threads = 1;
@@ -103,6 +96,13 @@ bool SolverOptions::IsValid(std::string* error) const {
       !CheckTolerance("function_tolerance", ceres.function_tolerance, error) ||
       !CheckTolerance("gradient_tolerance", ceres.gradient_tolerance, error) ||
       !CheckTolerance("parameter_tolerance", ceres.parameter_tolerance, error)) {
+    return false;
+  }
+  if (!CheckTolerance("damping_floor", damping_floor, error)) return false;
+  if (!(damping_floor < 1)) {
+    std::ostringstream out;
+    out << "damping_floor must be below 1 (relative to unit columns), got " << damping_floor;
+    *error = out.str();
     return false;
   }
   if (!CheckTolerance("whitening_floor", whitening_floor, error)) return false;
@@ -152,16 +152,41 @@ std::string SolverSummary::BriefReport() const {
   out << "xtfc: " << num_hidden << " neurons, " << num_points << " points\n"
       << "  warm start   " << warm_start_seconds << " s, fit rms " << warm_start_fit_rms
       << ", cost " << warm_start_cost << "\n";
-  if (policy_iterations > 0) {
-    out << "  policy iter  " << policy_iterations << " steps, " << policy_iteration_seconds
-        << " s, cost " << initial_cost << "\n";
+  if (policy_iterations > 0 || policy_iteration_rejected) {
+    // The time includes a rejected step's: it was paid for.
+    out << "  policy iter  " << policy_iterations << " steps"
+        << (policy_iteration_rejected ? " (and 1 rejected)" : "") << ", "
+        << policy_iteration_seconds << " s, cost " << initial_cost << "\n";
   }
   out << "  refinement   " << refine_seconds << " s, " << iterations << " iterations, cost "
       << initial_cost << " -> " << final_cost << "\n";
   if (!ceres.message.empty()) out << "  ceres        " << ceres.message << "\n";
   if (!refinement_note.empty()) out << "  note         " << refinement_note << "\n";
+  out << "  outcome      " << SolveOutcomeToString(outcome) << "\n";
   out << "  total        " << total_seconds << " s";
   if (!success) out << "\n  FAILED: " << message;
+  return out.str();
+}
+
+std::string SolverSummary::FullReport() const {
+  std::ostringstream out;
+  out << BriefReport() << "\n";
+  if (region_rounds > 0) {
+    out << "  region       " << region_rounds << " solve(s), " << region_points
+        << " trajectory points; closed loop from the boundary: " << region_trajectories
+        << " runs, " << region_diverged << " diverged, " << region_unsettled << " unsettled, "
+        << region_states_outside << " states outside the training box, median |J - V| / V "
+        << region_median_gap << "\n";
+    if (!region_note.empty()) out << "  note         " << region_note << "\n";
+  }
+  if (rollout_trajectories > 0) {
+    out << "  rollout fit  " << rollout_fits << " fit(s) kept, " << rollout_points
+        << " values from " << rollout_trajectories << " runs, |J - V(x0)| / J median "
+        << rollout_initial_median_gap << " -> " << rollout_median_gap << ", max "
+        << rollout_initial_max_gap << " -> " << rollout_max_gap << "\n";
+  }
+  if (!rollout_note.empty()) out << "  note         " << rollout_note << "\n";
+  if (refined) out << ceres.FullReport() << "\n";
   return out.str();
 }
 

@@ -152,14 +152,14 @@ TEST_F(DriverTest, CgnrRefinementRecordsHistoryAndWhiteningFloor) {
   }
   EXPECT_EQ(rows, iterations + 1);
 
-  // A direct solver keeps the policy-iteration floor (--min_lm_diagonal).
+  // A direct solver keeps the policy-iteration floor (--damping_floor).
   const Result direct = Run(XTFC_DOUBLE_INTEGRATOR,
                             "--policy_iterations=0 --origin_constraint=value_and_gradient "
                             "--output_dir=" + (dir_ / "direct").string());
   ASSERT_EQ(direct.code, 0) << direct.err;
   const nlohmann::json d = nlohmann::json::parse(Slurp(dir_ / "direct" / "summary.json"));
   EXPECT_EQ(d["solver"]["whitening_floor"].get<double>(),
-            xtfc::SolverOptions().ceres.min_lm_diagonal);
+            xtfc::SolverOptions().damping_floor);
 }
 
 // --v=1 adds Ceres' full report (where its time went) to the log.

@@ -12,6 +12,7 @@ namespace xtfc {
 namespace {
 
 struct Outcome {
+  ValueModel model;
   SolverSummary summary;
   ValidationReport validation;
   StabilityReport stability;
@@ -20,11 +21,10 @@ struct Outcome {
 template <typename Problem>
 Outcome SolveAndValidate(const Problem& problem, const SolverOptions& options) {
   Outcome out;
-  ValueModel model;
-  EXPECT_TRUE(Solve(problem, options, &model, &out.summary)) << out.summary.message;
+  EXPECT_TRUE(Solve(problem, options, &out.model, &out.summary)) << out.summary.message;
   const PointMatrix grid = ValidationPoints(problem.domain.lower, problem.domain.upper, 1);
-  out.validation = Validate(problem, model, grid);
-  out.stability = CheckStability(problem, model);
+  out.validation = Validate(problem, out.model, grid);
+  out.stability = CheckStability(problem, out.model);
   EXPECT_TRUE(out.validation.has_exact_value);
   return out;
 }
@@ -215,6 +215,78 @@ TEST(Solve, PolicyIterationStaysStabilising) {
   EXPECT_LE(out.validation.max_abs_value_error, 1e-9);
 }
 
+// The policy-iteration steps' damping is SolverOptions::damping_floor, not Ceres' LM clamps: a
+// library user who leaves options.ceres at Ceres' own min_lm_diagonal (1e-6) still gets the
+// undamped steps, while a floor of 1e-6 caps the accuracy (measured: 3e-13 against 4e-7).
+TEST(Solve, DampingFloorIsItsOwnOption) {
+  SolverOptions options = Machinery();
+  options.ceres.max_num_iterations = 0;
+  const Outcome reference = SolveAndValidate(Nonlinear(), options);
+  options.ceres.min_lm_diagonal = 1e-6;
+  options.ceres.max_lm_diagonal = 1e32;
+  const Outcome ceres_clamps = SolveAndValidate(Nonlinear(), options);
+  EXPECT_EQ(ceres_clamps.model.beta(), reference.model.beta());
+  EXPECT_LE(reference.validation.max_abs_value_error, kP2Value);
+  options.damping_floor = 1e-6;
+  const Outcome damped = SolveAndValidate(Nonlinear(), options);
+  EXPECT_GT(damped.validation.max_abs_value_error,
+            100 * reference.validation.max_abs_value_error);
+}
+
+// One outcome per way a solve ends, and the reports that say so.
+TEST(Solve, OutcomeSaysHowTheSolveEnded) {
+  ValueModel model;
+  SolverSummary summary;
+  // The Hessian constraint holds Problem 1's quadratic V* with beta = 0: Ceres is not needed.
+  ASSERT_TRUE(Solve(DoubleIntegrator(), SolverOptions(), &model, &summary)) << summary.message;
+  EXPECT_EQ(summary.outcome, SolveOutcome::kConvergedBeforeRefinement);
+  EXPECT_TRUE(summary.IsSolutionUsable());
+
+  SolverOptions options = Machinery();
+  options.ceres.max_num_iterations = 0;
+  ASSERT_TRUE(Solve(Nonlinear(), options, &model, &summary)) << summary.message;
+  EXPECT_EQ(summary.outcome, SolveOutcome::kNotRefined);
+
+  // Out of iterations, with nothing else to stop it.
+  options = Machinery();
+  options.policy_iterations = 0;
+  options.residual_tolerance = 0;
+  options.stall_tolerance = 0;
+  options.ceres.max_num_iterations = 2;
+  ASSERT_TRUE(Solve(Nonlinear(), options, &model, &summary)) << summary.message;
+  EXPECT_EQ(summary.outcome, SolveOutcome::kNotConverged);
+  EXPECT_NE(summary.BriefReport().find("outcome      not_converged"), std::string::npos)
+      << summary.BriefReport();
+  // FullReport ends with Ceres' own.
+  EXPECT_NE(summary.FullReport().find("Solver Summary"), std::string::npos);
+
+  options.ceres.max_num_iterations = 30;
+  options.residual_tolerance = 1e-12;
+  ASSERT_TRUE(Solve(Nonlinear(), options, &model, &summary)) << summary.message;
+  EXPECT_EQ(summary.outcome, SolveOutcome::kConverged) << summary.BriefReport();
+
+  options.num_points = 0;
+  EXPECT_FALSE(Solve(Nonlinear(), options, &model, &summary));
+  EXPECT_EQ(summary.outcome, SolveOutcome::kFailed);
+  EXPECT_FALSE(summary.IsSolutionUsable());
+}
+
+// A policy-iteration step that does not lower the cost ends Step 1b, and the summary says so:
+// from Problem 2's LQR start three steps reach the fit's floor and the fourth is rejected.
+TEST(Solve, RejectedPolicyIterationStepIsReported) {
+  SolverOptions options = Machinery();
+  options.policy_iterations = 20;
+  options.residual_tolerance = 0;
+  options.ceres.max_num_iterations = 0;
+  ValueModel model;
+  SolverSummary summary;
+  ASSERT_TRUE(Solve(Nonlinear(), options, &model, &summary)) << summary.message;
+  EXPECT_LT(summary.policy_iterations, 20) << summary.BriefReport();
+  EXPECT_TRUE(summary.policy_iteration_rejected);
+  EXPECT_NE(summary.BriefReport().find("(and 1 rejected)"), std::string::npos)
+      << summary.BriefReport();
+}
+
 // The warm start alone: the LQR fit of Problem 1 is already V* up to the fit's error.
 TEST(WarmStartFit, LqrTargetIsTheValueForALinearProblem) {
   SolverOptions options = Machinery();
@@ -299,6 +371,12 @@ TEST(Solve, RejectsBadOptionsAndProblems) {
     EXPECT_FALSE(Solve(DoubleIntegrator(), options, &model, &summary));
     EXPECT_EQ(summary.message.rfind("preconditioner: cgnr takes identity or jacobi", 0), 0u)
         << summary.message;
+  }
+  for (const double floor : {-1.0, 1.0, std::nan("")}) {
+    options = Machinery();
+    options.damping_floor = floor;
+    EXPECT_FALSE(Solve(DoubleIntegrator(), options, &model, &summary));
+    EXPECT_NE(summary.message.find("damping_floor"), std::string::npos) << summary.message;
   }
   options = Machinery();
   options.ceres.linear_solver_type = ceres::CGNR;

@@ -141,8 +141,8 @@ class HjbAutoDiffFunctor {
 
 // Jets of 32 derivatives: DynamicAutoDiffCostFunction calls the functor ceil(N / stride) times,
 // each pass re-evaluating all N activations on Jets in x, so a wide stride cuts that fixed cost;
-// past ~32 the Jet arithmetic per neuron dominates and wider Jets stop paying (a prototype at
-// N = 1000 measured stride 32 3.6x faster than Ceres' default of 4).
+// past ~32 the Jet arithmetic per neuron dominates and wider Jets stop paying (README, "Where
+// the time goes").
 constexpr int kAutoDiffStride = 32;
 
 template <int kNumStates, int kNumControls>

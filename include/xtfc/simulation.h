@@ -43,7 +43,7 @@ struct SimulationOptions {
   double convergence_tolerance = 1e-3;
   // Adaptive steps per trajectory before the run is abandoned (Trajectory::completed false): a
   // policy that chatters across a kink makes the step size collapse, and the run would never
-  // end (37 million controller calls in 60 s were seen).
+  // end.
   int max_steps = 200000;
 
   bool IsValid(std::string* error) const;

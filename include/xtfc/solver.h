@@ -79,6 +79,12 @@ struct SolverOptions {
   // solve (LAPACK), much cheaper than a Ceres iteration on large problems, and from the LQR
   // start three reach the refinement's accuracy; the refinement then only confirms it.
   int policy_iterations = 3;
+  // The damping of those steps and of the whitening's QR, relative to unit feature columns
+  // (the Tikhonov rows sqrt(damping_floor) I). The random-feature Jacobian is numerically rank
+  // deficient and V* sits in its small singular directions, so any damping above ~1e-20 caps
+  // the accuracy; in [0, 1). The refinement's own LM damping is Ceres'
+  // (ceres.min_lm_diagonal, ceres.max_lm_diagonal), which xtfc also sets to 1e-32.
+  double damping_floor = 1e-32;
 
   // Step 2. lambda of the paper's loss (eq. 20).
   double regularization = 0;
@@ -102,7 +108,7 @@ struct SolverOptions {
   // directions of the Jacobian with singular values below sqrt(whitening_floor) of its column
   // norms are damped to near zero in gamma, where CG leaves them alone. 1e-22 lets CGNR take ~3
   // CG iterations per step at 1000 and 3000 neurons (against ~20 and ~120 at the
-  // policy-iteration floor, 1e-32); 0 keeps that floor. Direct linear solvers ignore it.
+  // policy-iteration floor, damping_floor); 0 keeps that floor. Direct linear solvers ignore it.
   double whitening_floor = 1e-22;
   ceres::Solver::Options ceres;
   // Refinement is skipped when ceres.max_num_iterations is 0.
@@ -124,14 +130,27 @@ struct IterationRecord {
   int linear_solver_iterations = 0;
 };
 
+// How a solve ended, one value for what the summary's flags and Ceres' termination say together.
+enum class SolveOutcome {
+  kFailed,                     // no model: message says why
+  kConverged,                  // Ceres converged: its tolerances, the residual or stall stop
+  kConvergedBeforeRefinement,  // Steps 1 and 1b met the residual tolerance; Ceres not called
+  kKeptLastAcceptedPoint,      // Ceres failed near its fixed point; its last accepted point kept
+  kNotConverged,               // Ceres ran out of iterations or time
+  kNotRefined,                 // ceres.max_num_iterations = 0: Steps 1 and 1b only, as asked
+};
+const char* SolveOutcomeToString(SolveOutcome outcome);
+
 struct SolverSummary {
   bool success = false;
+  SolveOutcome outcome = SolveOutcome::kFailed;
   std::string message;          // why it failed, when it did
   std::string refinement_note;  // set when Ceres could not improve on its start (see Refine)
 
   int num_points = 0;
   int num_hidden = 0;
   int policy_iterations = 0;  // accepted policy-iteration steps
+  bool policy_iteration_rejected = false;  // a step that did not lower the cost ended Step 1b
   int iterations = 0;         // Ceres iterations of Step 2 (0 when it was skipped)
   bool refined = false;       // Step 2 ran (Solve skips it once the residual tolerance is met)
   bool whitened = false;      // Step 2 ran in whitened coordinates
@@ -178,8 +197,13 @@ struct SolverSummary {
   double rollout_seconds = 0;    // simulation only (the fits count as refinement)
   std::string rollout_note;      // why a fit was not kept
 
+  // A model came out (every outcome but kFailed). As with Ceres' own, a usable solution need
+  // not be a converged one: check outcome, and the driver's verdicts, for that.
+  bool IsSolutionUsable() const { return success && outcome != SolveOutcome::kFailed; }
   // A few lines: the steps' times and costs and Ceres' termination.
   std::string BriefReport() const;
+  // BriefReport, the training region and the rollout fit, then Ceres' FullReport when Step 2 ran.
+  std::string FullReport() const;
 };
 
 namespace internal {
@@ -318,8 +342,8 @@ double HjbCost(const CollocationSet<n, m>& set, const ValueModel& model,
 // misfit of the fit (including the tiny damping term).
 //
 // workspace, if given, is used for the (M + N) x N least-squares matrix and keeps its memory for
-// the next step: on this class of machine first-touching 200 MB costs ~0.5 s, as much as the
-// dense algebra of a Gauss-Newton step at 25000 x 1000.
+// the next step: first-touching a matrix that size costs about as much as the dense algebra of a
+// Gauss-Newton step on it.
 template <typename Problem>
 bool WarmStartFit(const Problem& problem, WarmStart warm_start, double regularization,
                   const PointMatrix& points, ValueModel* model, double* fit_rms,
@@ -496,7 +520,7 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
     Whitening factors;
     if (whitening != nullptr && whitening->size() == num_hidden && whitening->IsValid()) {
       factors = *whitening;
-    } else if (!ComputeWhitening(set, law, options.regularization, options.ceres.min_lm_diagonal,
+    } else if (!ComputeWhitening(set, law, options.regularization, options.damping_floor,
                                  *model, &factors, &summary->message)) {
       return false;
     }
@@ -574,6 +598,11 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
     }
     summary->refinement_note = "ceres stopped early (" + summary->ceres.message +
                                "); kept its last accepted point";
+    summary->outcome = SolveOutcome::kKeptLastAcceptedPoint;
+  } else {
+    summary->outcome = summary->ceres.termination_type == ceres::NO_CONVERGENCE
+                           ? SolveOutcome::kNotConverged
+                           : SolveOutcome::kConverged;
   }
   summary->final_cost = summary->ceres.final_cost;
   summary->iterations = std::max(0, static_cast<int>(summary->ceres.iterations.size()) - 1);
@@ -653,13 +682,14 @@ bool SolveOnPoints(const Problem& problem, const SolverOptions& options, const P
   const int policy_iterations = with_data ? 0 : options.policy_iterations;
   for (int k = 0; k < policy_iterations && !(cost <= converged); ++k) {
     const Eigen::VectorXd previous = model->beta();
-    if (!PolicyIterationStep(set, law, options.regularization, options.ceres.min_lm_diagonal,
+    if (!PolicyIterationStep(set, law, options.regularization, options.damping_floor,
                              model, &summary->message, &whitening, &workspace)) {
       return false;
     }
     const double next = internal::HjbCost(set, *model, law, options.regularization);
     if (!(next < cost)) {
       *model->mutable_beta() = previous;
+      summary->policy_iteration_rejected = true;
       break;
     }
     cost = next;
@@ -672,12 +702,15 @@ bool SolveOnPoints(const Problem& problem, const SolverOptions& options, const P
   if (options.ceres.max_num_iterations > 0 && options.residual_tolerance > 0 &&
       cost <= converged && !with_data) {
     // Ceres would stop at its iteration 0; setting it up costs a Jacobian evaluation and Ceres'
-    // own M x N matrix (4.8 s at 3000 x 25000), for nothing.
+    // own M x N matrix, for nothing.
     summary->refinement_note = "the residual tolerance was met before the refinement";
-  } else if (options.ceres.max_num_iterations > 0) {
+    summary->outcome = SolveOutcome::kConvergedBeforeRefinement;
+  } else if (options.ceres.max_num_iterations == 0) {
+    summary->outcome = SolveOutcome::kNotRefined;
+  } else {
     const internal::Stopwatch refine;
     if (options.whiten && whitening.size() == 0 &&
-        !ComputeWhitening(set, law, options.regularization, options.ceres.min_lm_diagonal,
+        !ComputeWhitening(set, law, options.regularization, options.damping_floor,
                           *model, &whitening, &summary->message, &workspace)) {
       return false;
     }
