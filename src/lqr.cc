@@ -8,13 +8,7 @@
 #include "Eigen/Eigenvalues"
 #include "Eigen/LU"
 #include "glog/logging.h"
-
-extern "C" {
-// LAPACK: real Schur factorisation with optional ordering of the eigenvalues.
-void dgees_(const char* jobvs, const char* sort, int (*select)(const double*, const double*),
-            const int* n, double* a, const int* lda, int* sdim, double* wr, double* wi, double* vs,
-            const int* ldvs, double* work, const int* lwork, int* bwork, int* info);
-}
+#include "src/lapack.h"
 
 namespace xtfc {
 namespace {

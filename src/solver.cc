@@ -1,16 +1,12 @@
+#include "xtfc/solver.h"
+
 #include <algorithm>
 #include <cctype>
 #include <cmath>
 #include <sstream>
 #include <vector>
 
-#include "xtfc/solver.h"
-
-extern "C" {
-// LAPACK: least squares by QR (TRANS = 'N', full-rank overdetermined case).
-void dgels_(const char* trans, const int* m, const int* n, const int* nrhs, double* a,
-            const int* lda, double* b, const int* ldb, double* work, const int* lwork, int* info);
-}
+#include "src/lapack.h"
 
 namespace xtfc {
 

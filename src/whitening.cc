@@ -4,20 +4,7 @@
 #include <atomic>
 #include <cmath>
 #include <vector>
-
-extern "C" {
-// BLAS: triangular matrix-vector product and solve; triangular solve with many right-hand sides.
-void dtrmv_(const char* uplo, const char* trans, const char* diag, const int* n, const double* a,
-            const int* lda, double* x, const int* incx);
-void dtrsv_(const char* uplo, const char* trans, const char* diag, const int* n, const double* a,
-            const int* lda, double* x, const int* incx);
-void dtrsm_(const char* side, const char* uplo, const char* trans, const char* diag, const int* m,
-            const int* n, const double* alpha, const double* a, const int* lda, double* b,
-            const int* ldb);
-// LAPACK: QR of [A; B], A upper triangular, B with an upper trapezoidal top of l rows.
-void dtpqrt_(const int* m, const int* n, const int* l, const int* nb, double* a, const int* lda,
-             double* b, const int* ldb, double* t, const int* ldt, double* work, int* info);
-}
+#include "src/lapack.h"
 
 namespace xtfc {
 
