@@ -98,10 +98,11 @@ void SetDriverDefaults(const std::string& problem) {
     SetDefault("mc_trajectories", "200");
     // The smooth tanh limit: with the clipped one the Hamiltonian has kinks that random smooth
     // features fit badly (HJB residual rms ~0.1 against ~0.004, and some Monte Carlo starts
-    // fail). These sizes and scales came out best in a sweep (README).
+    // fail). The scales came out best in a sweep (README); with the rollout fit 300 x 3000
+    // verified better than 200 x 2000 under both limits, within the solve-time aim.
     SetDefault("control_limit", "tanh");
-    SetDefault("num_hidden", "200");
-    SetDefault("num_points", "2000");
+    SetDefault("num_hidden", "300");
+    SetDefault("num_points", "3000");
     SetDefault("weight_scale", "1");
     SetDefault("bias_scale", "1");
     // Undamped policy-iteration steps from the LQR start land far from the answer here (most of

@@ -626,8 +626,9 @@ TEST_F(DriverTest, HonestVerdicts) {
 // At the driver's seeds the clipped pendulum's grown region improves the boundary's closed loop
 // but wrecks the fit on the domain: rejected, and the summary says why.
 TEST_F(DriverTest, PendulumClippedRegionRejected) {
-  // The fit the rule was measured on: unbounded weights, no rollout fit.
+  // The fit the rule was measured on: unbounded weights, no rollout fit, the earlier size.
   const Result r = Run(XTFC_PENDULUM, "--control_limit=clip --regularization=0 --rollout_starts=0 "
+                                      "--num_hidden=200 --num_points=2000 "
                                       "--mc_trajectories=0 --output_dir=" + dir_.string());
   EXPECT_EQ(r.code, 5) << r.err;  // its closed loop from --x0 is poor, region or not
   const nlohmann::json region = Summary(dir_)["training_region"];

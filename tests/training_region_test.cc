@@ -7,8 +7,8 @@
 namespace xtfc {
 namespace {
 
-// The pendulum driver's sizes and scales (problem_flags.cc), without its lambda and the rollout
-// fit: these tests pin the region's rule on the fits it was measured on.
+// The pendulum driver's scales (problem_flags.cc) at its earlier size, without its lambda and the
+// rollout fit: these tests pin the region's rule on the fits it was measured on.
 SolverOptions PendulumDriverOptions() {
   SolverOptions options;
   options.rollouts.starts = 0;
