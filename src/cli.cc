@@ -757,7 +757,9 @@ int ReportVerification(const std::string& title, const VerificationReport& repor
   return code;
 }
 
-SavedModelFlags GetSavedModelFlags() { return {FLAGS_model, FLAGS_points, FLAGS_out}; }
+SavedModelFlags GetSavedModelFlags() {
+  return {FLAGS_model, FLAGS_points, FLAGS_out, FLAGS_save_model};
+}
 
 int CountOutsideTrainingBox(const SavedModel& saved, const PointMatrix& states) {
   int outside = 0;

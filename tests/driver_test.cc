@@ -446,6 +446,21 @@ TEST_F(DriverTest, DriverEvaluatesAndVerifiesItsSavedModel) {
   r = Run(XTFC_NONLINEAR, points);
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.err.find("--points/--out: evaluate a saved model"), std::string::npos) << r.err;
+  // Nothing given beside a saved model is silently dropped.
+  const struct {
+    std::string args, expect;
+  } refused[] = {
+      {points + " --u_max=1", "--u_max: not with --model"},
+      {points + " --save_model=" + (dir_ / "again.json").string(), "--save_model: not with"},
+      {" --verify_starts=2 --out=" + (dir_ / "never.csv").string(), "--out: only with --points"},
+  };
+  for (const auto& c : refused) {
+    r = Run(XTFC_NONLINEAR, "--model=" + model.string() + c.args);
+    EXPECT_EQ(r.code, 1) << c.args;
+    EXPECT_NE(r.err.find(c.expect), std::string::npos) << c.args << ": " << r.err;
+  }
+  EXPECT_FALSE(fs::exists(dir_ / "again.json"));
+  EXPECT_FALSE(fs::exists(dir_ / "never.csv"));
 }
 
 TEST_F(DriverTest, EvalRejectsBadInput) {

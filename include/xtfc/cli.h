@@ -269,6 +269,7 @@ struct SavedModelFlags {
   std::string model;
   std::string points;
   std::string out;
+  std::string save_model;  // --save_model, which a run on a saved model refuses
 };
 SavedModelFlags GetSavedModelFlags();
 
@@ -470,6 +471,17 @@ int Main(int argc, char** argv, ProblemCli<Problem> cli = {}) {
     if (!cli.build(&problem, &error)) return Fail(error);
     return Run(cli.name, problem, cli.own_parameters);
   }
+  // A saved model fixes its problem: a parameter given beside it would be silently replaced.
+  for (const std::string& name : parameters) {
+    gflags::CommandLineFlagInfo info;
+    if (gflags::GetCommandLineFlagInfo(name.c_str(), &info) && !info.is_default) {
+      return Fail("--" + name + ": not with --model, whose problem parameters are used");
+    }
+  }
+  if (!flags.save_model.empty()) {
+    return Fail("--save_model: not with --model, which evaluates or verifies a saved model");
+  }
+  if (flags.points.empty() && !flags.out.empty()) return Fail("--out: only with --points");
   SavedModel saved;
   if (!LoadModel(flags.model, &saved, &error)) return Fail("--model: " + error);
   if (saved.problem != cli.name) {
