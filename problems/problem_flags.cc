@@ -42,17 +42,17 @@ const std::vector<std::string>& OwnParameters(const std::string& problem) {
   return it == kParameters.end() ? kNone : it->second;
 }
 
-namespace {
-
 std::vector<std::string> AllOwnParameters() {
   std::vector<std::string> all;
-  for (const char* problem : {"double_integrator", "nonlinear", "pendulum", "detumbling"}) {
+  for (const std::string& problem : ProblemNames()) {
     for (const std::string& name : OwnParameters(problem)) {
       if (std::find(all.begin(), all.end(), name) == all.end()) all.push_back(name);
     }
   }
   return all;
 }
+
+namespace {
 
 bool Contains(const std::vector<std::string>& names, const std::string& name) {
   return std::find(names.begin(), names.end(), name) != names.end();
@@ -124,12 +124,6 @@ void SetDriverDefaults(const std::string& problem) {
     // measured (README, "Spacecraft detumbling at the paper's size").
     SetDefault("linear_solver", "cgnr");
   }
-}
-
-std::vector<std::string> ProblemParameters(const std::string& problem) {
-  std::vector<std::string> names = OwnParameters(problem);
-  for (const std::string& name : SharedProblemParameters()) names.push_back(name);
-  return names;
 }
 
 

@@ -24,9 +24,9 @@ namespace xtfc::cli {
 // command line is parsed); xtfc_bench calls it too, so its "(defaults)" are the driver's.
 void SetDriverDefaults(const std::string& problem);
 
-// The parameters that define a problem's instance: its own flags and the shared ones (domain,
-// control weight, limits). A saved model records these and nothing else.
-std::vector<std::string> ProblemParameters(const std::string& problem);
+// Every paper problem's own flags, each once: what a model saved before parameters were per
+// problem may list at their defaults.
+std::vector<std::string> AllOwnParameters();
 // A problem's own flags (Run saves them with the model, after the shared ones).
 const std::vector<std::string>& OwnParameters(const std::string& problem);
 
@@ -39,15 +39,13 @@ bool BuildProblem(Detumbling* problem, std::string* error);
 // How cli::Main meets a paper problem: its registry name, its own flags and defaults, and
 // BuildProblem. Another problem's parameter in an older model file is tolerated at its default.
 template <typename Problem>
-ProblemCli<Problem> PaperCli(const std::string& usage) {
+ProblemCli<Problem> PaperCli(const std::string& usage = "") {
   ProblemCli<Problem> cli;
   cli.name = ProblemName<Problem>();
   cli.usage = usage + "\nWith a saved model of this problem: --model=M --points=P [--out=O] to "
                       "evaluate it, --model=M --verify_starts=N to verify it.";
   cli.own_parameters = OwnParameters(cli.name);
-  for (const std::string& other : ProblemNames()) {
-    for (const std::string& name : OwnParameters(other)) cli.tolerated.push_back(name);
-  }
+  cli.tolerated = AllOwnParameters();
   const std::string name = cli.name;
   cli.set_defaults = [name] { SetDriverDefaults(name); };
   cli.build = [](Problem* problem, std::string* error) { return BuildProblem(problem, error); };

@@ -30,15 +30,9 @@ int RunOnSavedModel(const std::string& path, Run&& run) {
   int code = kBadInput;
   const bool known = VisitProblem(saved.problem, [&](auto problem) {
     using Problem = decltype(problem);
-    std::vector<std::string> others;
-    for (const std::string& name : ProblemNames()) {
-      for (const std::string& parameter : OwnParameters(name)) others.push_back(parameter);
-    }
-    std::vector<std::string> parameters = OwnParameters(saved.problem);
-    for (const std::string& shared : SharedProblemParameters()) parameters.push_back(shared);
-    if (!ProblemFromSavedModel(saved, parameters, others,
-                               [](Problem* p, std::string* e) { return BuildProblem(p, e); },
-                               &problem, &error)) {
+    const ProblemCli<Problem> cli = PaperCli<Problem>();
+    if (!ProblemFromSavedModel(saved, WithSharedParameters(cli.own_parameters), cli.tolerated,
+                               cli.build, &problem, &error)) {
       code = Fail(error);
     } else {
       code = run(static_cast<const Problem&>(problem), saved);

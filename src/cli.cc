@@ -690,6 +690,12 @@ std::vector<std::string> SharedProblemParameters() {
   return {"domain_lower", "domain_upper", "control_weight", "control_limit", "u_min", "u_max"};
 }
 
+std::vector<std::string> WithSharedParameters(const std::vector<std::string>& own) {
+  std::vector<std::string> names = own;
+  for (const std::string& name : SharedProblemParameters()) names.push_back(name);
+  return names;
+}
+
 bool RestoreParameters(const SavedModel& saved, const std::vector<std::string>& parameters,
                        const std::vector<std::string>& tolerated, std::string* error) {
   // The problem is rebuilt through the drivers' own flags, as it was built for training. Only
@@ -1157,14 +1163,15 @@ bool PrepareOutputs(std::string* error) {
                ": a file is in the way";
       return false;
     }
-    fs::path existing = fs::absolute(dir, code);
+    const fs::path absolute = fs::absolute(dir, code);
+    fs::path existing = absolute;
     while (!fs::exists(existing, code) && existing.has_parent_path() &&
            existing.parent_path() != existing) {
       existing = existing.parent_path();
     }
     if (!fs::is_directory(existing, code) || access(existing.c_str(), W_OK | X_OK) != 0) {
       *error = "--output_dir: " +
-               (existing == fs::absolute(dir, code)
+               (existing == absolute
                     ? FLAGS_output_dir + " is not writable"
                     : "cannot create the directory " + FLAGS_output_dir + " in " +
                           existing.string()) +

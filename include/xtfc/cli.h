@@ -100,6 +100,8 @@ class StateReader {
 // The flags every problem has: --domain_lower/--domain_upper, --control_weight, --control_limit,
 // --u_min/--u_max (ApplyProblemFlags).
 std::vector<std::string> SharedProblemParameters();
+// own followed by SharedProblemParameters(): every flag that defines a problem's instance.
+std::vector<std::string> WithSharedParameters(const std::vector<std::string>& own);
 
 // Sets the flags named in parameters to the values saved with a model, so that the problem it
 // was trained on is rebuilt from them. Any other name in the file is an error, except one in
@@ -209,8 +211,7 @@ int Run(const std::string& name, const Problem& problem,
         const std::vector<std::string>& own_parameters = {}) {
   RunRecord record;
   record.problem = name;
-  record.parameters = own_parameters;
-  for (const std::string& shared : SharedProblemParameters()) record.parameters.push_back(shared);
+  record.parameters = WithSharedParameters(own_parameters);
   record.num_states = Problem::kNumStates;
   record.num_controls = Problem::kNumControls;
   record.domain_lower = problem.domain.lower;
@@ -459,8 +460,7 @@ int Main(int argc, char** argv, ProblemCli<Problem> cli = {}) {
   }
   if (cli.set_defaults) cli.set_defaults();
   Init(cli.usage.c_str(), &argc, &argv);
-  std::vector<std::string> parameters = cli.own_parameters;
-  for (const std::string& shared : SharedProblemParameters()) parameters.push_back(shared);
+  const std::vector<std::string> parameters = WithSharedParameters(cli.own_parameters);
   const SavedModelFlags flags = GetSavedModelFlags();
   std::string error;
   if (flags.model.empty()) {

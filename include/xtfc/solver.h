@@ -542,6 +542,19 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
   PointMatrix points = domain_points;
   Eigen::VectorXd lower = domain_lower, upper = domain_upper;
   if (!SolveOnPoints(problem, options, points, lower, upper, model, summary)) return false;
+  // The rms HJB residual on the domain's own points of the current model: the region rounds and
+  // the rollout fits are judged by how it grows, and each one kept carries its own.
+  const bool judged = (options.region.type == TrainingRegion::kTrajectories &&
+                       options.region.rounds > 1) ||
+                      options.rollouts.starts > 0;
+  double domain_rms = judged ? Validate(problem, *model, domain_points).rms_residual : 0;
+  // Puts back the model and summary a rejected round started from; its time stays counted.
+  auto restore = [&](const ValueModel& previous, const SolverSummary& previous_summary) {
+    const double seconds = summary->total_seconds;
+    *model = previous;
+    *summary = previous_summary;
+    summary->total_seconds = seconds;
+  };
   int rounds = 1, region_points = 0;
   TrajectoryTube check;
   double region_seconds = 0;
@@ -561,7 +574,6 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
       // The features keep the domain's scale: drawn for the larger box, the same neurons spread
       // thinner over it and the domain's accuracy fell.
       const ValueModel previous = *model;
-      const double domain_rms = Validate(problem, *model, domain_points).rms_residual;
       const SolverSummary previous_summary = *summary;
       if (!SolveOnPoints(problem, options, grown, domain_lower, domain_upper, model, summary)) {
         return false;
@@ -585,10 +597,7 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
                           (lost_after == lost_before && after.median_gap <= tube.median_gap &&
                            after.max_gap < tube.max_gap);
       if (!(closer && grown_rms <= internal::kRegionResidualGrowth * domain_rms)) {
-        const double seconds = summary->total_seconds;
-        *model = previous;
-        *summary = previous_summary;
-        summary->total_seconds = seconds;
+        restore(previous, previous_summary);
         summary->region_note =
             grown_rms <= internal::kRegionResidualGrowth * domain_rms
                 ? "not grown: with the closed loop's states outside the domain added, V and the "
@@ -598,6 +607,7 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
         break;
       }
       points = grown;
+      domain_rms = grown_rms;
       lower = tube.lower;
       upper = tube.upper;
       region_points = static_cast<int>(tube.points.rows());
@@ -613,8 +623,6 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
   std::string rollout_note;
   double initial_median_gap = 0, initial_max_gap = 0;
   bool rollouts = options.rollouts.starts > 0;
-  // The rms HJB residual on the domain of the current model; each kept fit updates it.
-  double domain_rms = 0;
   if (rollouts) {
     // Where the HJB already holds to the simulation's own accuracy there is nothing to fit.
     double mean_r2 = 0;
@@ -622,7 +630,6 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
       const double r = problem.StateCost(domain_points.row(i).data());
       mean_r2 += r * r / domain_points.rows();
     }
-    domain_rms = Validate(problem, *model, domain_points).rms_residual;
     if (domain_rms <= internal::kRolloutSkip * std::sqrt(mean_r2)) {
       rollouts = false;
       summary->rollout_note = "not needed: the HJB residual is below 1e-8 of the running cost";
@@ -653,10 +660,7 @@ bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* mod
       const bool residual_held = fitted_rms <= internal::kRegionResidualGrowth * domain_rms;
       if (!(next.median_gap < data.median_gap && next.max_gap <= data.max_gap &&
             next.unsettled <= data.unsettled && residual_held)) {
-        const double seconds = summary->total_seconds;
-        *model = previous;
-        *summary = previous_summary;
-        summary->total_seconds = seconds;
+        restore(previous, previous_summary);
         rollout_note = residual_held
                            ? "rollout fit not kept: V and its closed loop did not agree better"
                            : "rollout fit not kept: the HJB residual on the domain grew more "
