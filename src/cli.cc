@@ -55,6 +55,9 @@ DEFINE_double(stall_tolerance, kDefaults.stall_tolerance,
               "over the last five accepted steps (0: off).");
 DEFINE_string(jacobian, xtfc::JacobianTypeToString(kDefaults.jacobian), "Residual Jacobian: structured (envelope theorem) or "
                                       "autodiff (DynamicAutoDiffCostFunction).");
+DEFINE_string(residual_weighting, xtfc::ResidualWeightingToString(kDefaults.residual_weighting),
+              "Collocation residual weights: uniform (the paper's mean square) or relative (each "
+              "point's residual relative to its running cost r(x), floored at 1% of r's mean).");
 DEFINE_bool(whiten, kDefaults.whiten, "Refine in whitened coordinates beta = S^-1 R^-1 gamma "
                                      "(false: refine beta; then use --linear_solver=dense_qr).");
 DEFINE_double(whitening_floor, kDefaults.whitening_floor,
@@ -436,6 +439,7 @@ std::string SummaryJson(const RunRecord& r) {
       {"preconditioner",
        Lower(ceres::PreconditionerTypeToString(r.options.ceres.preconditioner_type))},
       {"jacobian", JacobianTypeToString(r.options.jacobian)},
+      {"residual_weighting", ResidualWeightingToString(r.options.residual_weighting)},
       {"whitened", s.whitened},
       {"whitening_floor", NumberOrNull(s.whitened, s.whitening_floor)},
       {"num_points", s.num_points},
@@ -983,6 +987,10 @@ bool OptionsFromFlags(SolverOptions* options, std::string* error) {
   options->rollouts.num_threads = FLAGS_rollout_threads;
   if (!StringToJacobianType(FLAGS_jacobian, &options->jacobian)) {
     *error = BadChoice("jacobian", FLAGS_jacobian, "structured, autodiff");
+    return false;
+  }
+  if (!StringToResidualWeighting(FLAGS_residual_weighting, &options->residual_weighting)) {
+    *error = BadChoice("residual_weighting", FLAGS_residual_weighting, "uniform, relative");
     return false;
   }
   ceres::Solver::Options& c = options->ceres;

@@ -35,6 +35,10 @@ const std::pair<const char*, JacobianType> kJacobianTypes[] = {
     {"structured", JacobianType::kStructured},
     {"autodiff", JacobianType::kAutoDiff},
 };
+const std::pair<const char*, ResidualWeighting> kResidualWeightings[] = {
+    {"uniform", ResidualWeighting::kUniform},
+    {"relative", ResidualWeighting::kRelative},
+};
 const std::pair<const char*, TrainingRegion> kTrainingRegions[] = {
     {"domain", TrainingRegion::kDomain},
     {"trajectories", TrainingRegion::kTrajectories},
@@ -89,6 +93,13 @@ bool StringToJacobianType(std::string value, JacobianType* out) {
 }
 const char* JacobianTypeToString(JacobianType value) {
   return internal::NameOf(value, kJacobianTypes);
+}
+
+bool StringToResidualWeighting(std::string value, ResidualWeighting* out) {
+  return internal::LookUp(std::move(value), kResidualWeightings, out);
+}
+const char* ResidualWeightingToString(ResidualWeighting value) {
+  return internal::NameOf(value, kResidualWeightings);
 }
 
 bool StringToTrainingRegion(std::string value, TrainingRegion* out) {

@@ -78,11 +78,49 @@ TEST(HjbResidual, NonFiniteResidualIsRejected) {
   EXPECT_FALSE(autodiff->Evaluate(parameters, &res, nullptr));
 }
 
+// Relative weights are rbar / (r_i + 0.01 rbar) / sqrt(M), the origin's point (r = 0) included,
+// and both cost functions carry them into the residual.
+TEST(HjbResidual, RelativeWeights) {
+  const DoubleIntegrator problem;
+  const ValueModel model = testing::RandomModel(problem, 20, 3);
+  PointMatrix points = testing::RandomPoints(problem, 30, 5);
+  points.row(0).setZero();
+  const CollocationSet<2, 1> uniform(problem, model, points);
+  const CollocationSet<2, 1> relative(problem, model, points, ResidualWeighting::kRelative);
+  double rbar = 0;
+  for (int i = 0; i < points.rows(); ++i) rbar += problem.StateCost(points.row(i).data());
+  rbar /= points.rows();
+  const ControlLaw<1> law = MakeControlLaw(problem);
+  const double* parameters[] = {model.beta().data()};
+  for (int i = 0; i < points.rows(); ++i) {
+    const double r = problem.StateCost(points.row(i).data());
+    const double factor = rbar / (r + 0.01 * rbar);
+    EXPECT_DOUBLE_EQ(uniform.weight(i), 1 / std::sqrt(30.0));
+    EXPECT_NEAR(relative.weight(i), factor / std::sqrt(30.0), 1e-14 * factor);
+    double ru, rr;
+    const HjbCostFunction<2, 1> cost_uniform(&uniform, &model, &law, i);
+    const HjbCostFunction<2, 1> cost_relative(&relative, &model, &law, i);
+    ASSERT_TRUE(cost_uniform.Evaluate(parameters, &ru, nullptr));
+    ASSERT_TRUE(cost_relative.Evaluate(parameters, &rr, nullptr));
+    EXPECT_NEAR(rr, factor * ru, 1e-12 * (std::abs(factor * ru) + 1e-12));
+    std::unique_ptr<ceres::CostFunction> autodiff(MakeAutoDiffHjbCost(&relative, &model, &law, i));
+    double ra;
+    ASSERT_TRUE(autodiff->Evaluate(parameters, &ra, nullptr));
+    EXPECT_NEAR(ra, rr, 1e-12 * (std::abs(rr) + 1e-12));
+  }
+  EXPECT_DOUBLE_EQ(relative.weight(0), 100 / std::sqrt(30.0));
+}
+
 TEST(HjbResidual, Strings) {
   JacobianType t;
   EXPECT_TRUE(StringToJacobianType("AutoDiff", &t));
   EXPECT_EQ(t, JacobianType::kAutoDiff);
   EXPECT_FALSE(StringToJacobianType("numeric", &t));
+  ResidualWeighting w;
+  EXPECT_TRUE(StringToResidualWeighting("Relative", &w));
+  EXPECT_EQ(w, ResidualWeighting::kRelative);
+  EXPECT_STREQ(ResidualWeightingToString(ResidualWeighting::kUniform), "uniform");
+  EXPECT_FALSE(StringToResidualWeighting("inverse", &w));
 }
 
 }  // namespace

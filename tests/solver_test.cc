@@ -71,6 +71,18 @@ TEST(Solve, NonlinearDefaults) {
   EXPECT_TRUE(out.stability.stabilising) << out.stability.message;
 }
 
+// Relative residual weights change the least squares' balance, not its solution: the exact
+// value still has a zero residual everywhere, and the fit still reaches it.
+TEST(Solve, RelativeWeightingReachesTheClosedForms) {
+  SolverOptions options = Machinery();
+  options.residual_weighting = ResidualWeighting::kRelative;
+  const Outcome p1 = SolveAndValidate(DoubleIntegrator(), options);
+  EXPECT_LE(p1.validation.max_abs_value_error, kP1Value);
+  const Outcome p2 = SolveAndValidate(Nonlinear(), options);
+  EXPECT_LE(p2.validation.max_abs_value_error, kP2Value);
+  EXPECT_LE(p2.validation.max_abs_control_error, kP2Control);
+}
+
 // Every refinement method reaches the targets on its own (no policy iteration): LM in whitened
 // coordinates with either Jacobian and with each of Ceres' dense and iterative solvers, dogleg,
 // and LM on beta itself (whiten = false) with DENSE_QR.

@@ -6,7 +6,8 @@
 //   res(x) = Vx^T (A(x) + B(x) u*) + r(x) + g(u*),       Vx = grad V(x; beta) = W^T (d(x) .* beta).
 //
 // Every point's residual is scaled by 1/sqrt(M) so that the Ceres cost 1/2 sum res^2 is half the
-// paper's mean-square loss (eq. 20), independent of the number of points M.
+// paper's mean-square loss (eq. 20), independent of the number of points M; with
+// ResidualWeighting::kRelative also by the running cost's scale at the point (see there).
 //
 // Two cost functions with one templated core (HjbResidual):
 //  - HjbAutoDiffFunctor, wrapped by ceres::DynamicAutoDiffCostFunction (the design card's path):
@@ -43,6 +44,21 @@ enum class JacobianType {
 bool StringToJacobianType(std::string value, JacobianType* type);
 const char* JacobianTypeToString(JacobianType type);
 
+// The weight of each collocation point's residual.
+enum class ResidualWeighting {
+  kUniform,   // 1/sqrt(M) everywhere: the paper's mean-square loss
+  // Also rbar / (r(x_i) + 0.01 rbar), rbar the mean of r over the points: the residual relative
+  // to the running cost. V(x0) - J(x0) is the residual integrated along the closed loop, and a
+  // slowly decaying loop spends most of its time near the origin, where r and so the residual
+  // are small and uniform weights all but ignore them. The 1% floor keeps the origin's own
+  // points (r = 0) finite.
+  kRelative,
+};
+
+// "uniform" or "relative" (case-insensitive).
+bool StringToResidualWeighting(std::string value, ResidualWeighting* weighting);
+const char* ResidualWeightingToString(ResidualWeighting weighting);
+
 // The residual from Vx. a: A(x), n values; b: B(x) row-major; u: the minimising control (out).
 template <typename T, int kNumStates, int kNumControls>
 T HjbResidual(const ControlLaw<kNumControls>& law, const double* a, const double* b, double r,
@@ -64,7 +80,8 @@ template <int kNumStates, int kNumControls>
 class CollocationSet {
  public:
   template <typename Problem>
-  CollocationSet(const Problem& problem, const ValueModel& model, const PointMatrix& points)
+  CollocationSet(const Problem& problem, const ValueModel& model, const PointMatrix& points,
+                 ResidualWeighting weighting = ResidualWeighting::kUniform)
       : points_(points),
         drift_(points.rows(), kNumStates),
         input_(points.rows(), kNumStates * kNumControls),
@@ -85,6 +102,12 @@ class CollocationSet {
       model.QuadraticGradient(xi, quadratic_gradient_.row(i).data());
     }
     weights_.setConstant(weight_);
+    if (weighting == ResidualWeighting::kRelative && num_points() > 0) {
+      const double floor = 0.01 * state_cost_.mean();
+      if (floor > 0) {
+        weights_ = weight_ * (100 * floor) / (state_cost_.array() + floor);
+      }
+    }
   }
 
   int num_points() const { return static_cast<int>(points_.rows()); }
@@ -96,7 +119,7 @@ class CollocationSet {
   const double* slopes(int i) const { return slopes_.row(i).data(); }
   // 2 P x_i: the model's fixed quadratic part's gradient (value_model.h).
   const double* quadratic_gradient(int i) const { return quadratic_gradient_.row(i).data(); }
-  // 1 / sqrt(M).
+  // 1 / sqrt(M), and point i's weight (that times its ResidualWeighting factor).
   double weight() const { return weight_; }
   double weight(int i) const { return weights_[i]; }
 

@@ -99,6 +99,10 @@ struct SolverOptions {
   // the first accepted steps can gain little before the fast ones: five, not two.) 0: off.
   double stall_tolerance = 1e-3;
   JacobianType jacobian = JacobianType::kStructured;
+  // The collocation points' weights in Steps 1b and 2 (hjb_residual.h). kRelative fits the
+  // residual relative to r(x); residual_tolerance compares the weighted residual with the
+  // weighted r(x).
+  ResidualWeighting residual_weighting = ResidualWeighting::kUniform;
   // Refine in whitened coordinates (whitening.h): the refinement's Jacobian becomes
   // near-orthonormal, so the default normal equations (and CGNR) keep full accuracy. Set false
   // to refine beta itself; then use ceres.linear_solver_type = DENSE_QR, as the raw normal
@@ -459,7 +463,7 @@ bool SolveOnPoints(const Problem& problem, const SolverOptions& options, const P
   }
   // The collocation set's per-point data belong to the refinement, but building them is part of
   // setting the problem up, so they count as warm-start time.
-  const CollocationSet<n, m> set(problem, *model, points);
+  const CollocationSet<n, m> set(problem, *model, points, options.residual_weighting);
   const ControlLaw<m> law = MakeControlLaw(problem);
   summary->warm_start_seconds = warm_start.Seconds();
   summary->warm_start_cost = internal::HjbCost(set, *model, law, options.regularization);
