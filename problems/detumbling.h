@@ -23,6 +23,19 @@
 
 namespace xtfc {
 
+// Euler's equations without torque: w' = -J^-1 (w cross J w), given J and J^-1.
+template <typename T>
+void TorqueFreeRates(const Eigen::Matrix3d& inertia, const Eigen::Matrix3d& inertia_inverse,
+                     const T* w, T* w_dot) {
+  T h[3];
+  for (int i = 0; i < 3; ++i) h[i] = inertia(i, 0) * w[0] + inertia(i, 1) * w[1] + inertia(i, 2) * w[2];
+  const T c[3] = {w[1] * h[2] - w[2] * h[1], w[2] * h[0] - w[0] * h[2], w[0] * h[1] - w[1] * h[0]};
+  for (int i = 0; i < 3; ++i) {
+    w_dot[i] = -(inertia_inverse(i, 0) * c[0] + inertia_inverse(i, 1) * c[1] +
+                 inertia_inverse(i, 2) * c[2]);
+  }
+}
+
 struct Detumbling {
   static constexpr int kNumStates = 3;
   static constexpr int kNumControls = 3;
@@ -44,13 +57,7 @@ struct Detumbling {
 
   template <typename T>
   void Drift(const T* x, T* a) const {
-    T h[3];
-    for (int i = 0; i < 3; ++i) h[i] = inertia(i, 0) * x[0] + inertia(i, 1) * x[1] + inertia(i, 2) * x[2];
-    const T c[3] = {x[1] * h[2] - x[2] * h[1], x[2] * h[0] - x[0] * h[2], x[0] * h[1] - x[1] * h[0]};
-    for (int i = 0; i < 3; ++i) {
-      a[i] = -(inertia_inverse(i, 0) * c[0] + inertia_inverse(i, 1) * c[1] +
-               inertia_inverse(i, 2) * c[2]);
-    }
+    TorqueFreeRates(inertia, inertia_inverse, x, a);
   }
   template <typename T>
   void InputMatrix(const T* /*x*/, T* b) const {

@@ -18,13 +18,13 @@ DEFINE_double(length, 0.5, "Pendulum: distance d of the centre of mass from the 
 DEFINE_double(inertia_com, 1.0 / 12.0, "Pendulum: inertia I about the centre of mass [kg m^2].");
 DEFINE_double(gravity, 9.81, "Pendulum: gravity g [m/s^2].");
 // Problems 3 and 4.
-DEFINE_string(q_diag, "", "Pendulum, detumbling: diagonal of Q, n comma-separated values "
-                          "(default: ones).");
-DEFINE_string(r_diag, "", "Detumbling: diagonal of R, 3 comma-separated values (default: ones; "
-                          "--control_weight sets a full R).");
-// Problem 4.
-DEFINE_string(inertia, "", "Detumbling: inertia matrix J, 9 numbers row-major [kg m^2] (default: "
-                           "the paper's).");
+DEFINE_string(q_diag, "", "Pendulum, detumbling, attitude: diagonal of Q, n comma-separated "
+                          "values (default: ones).");
+// Problem 4 and the attitude problem.
+DEFINE_string(r_diag, "", "Detumbling, attitude: diagonal of R, 3 comma-separated values "
+                          "(default: ones; --control_weight sets a full R).");
+DEFINE_string(inertia, "", "Detumbling, attitude: inertia matrix J, 9 numbers row-major [kg m^2] "
+                           "(default: the paper's).");
 
 namespace xtfc::cli {
 
@@ -36,7 +36,8 @@ const std::vector<std::string>& OwnParameters(const std::string& problem) {
       {"double_integrator", {"state_weight"}},
       {"nonlinear", {}},
       {"pendulum", {"mass", "length", "inertia_com", "gravity", "q_diag"}},
-      {"detumbling", {"q_diag", "r_diag", "inertia"}}};
+      {"detumbling", {"q_diag", "r_diag", "inertia"}},
+      {"attitude", {"q_diag", "r_diag", "inertia"}}};
   static const std::vector<std::string> kNone;
   const auto it = kParameters.find(problem);
   return it == kParameters.end() ? kNone : it->second;
@@ -116,13 +117,26 @@ void SetDriverDefaults(const std::string& problem) {
   } else if (problem == "detumbling") {
     // Body rates decay with time constant ~J / k ~ 20 s: 200 s brings |x| from 1.7 below 1e-3.
     SetDefault("horizon", "200");
-    // 3-D needs more neurons and points than the 2-D problems (README, "Problems 3 and 4").
-    SetDefault("num_hidden", "300");
-    SetDefault("num_points", "2000");
+    // Where V is not the LQR value (Q R not a multiple of I, or a torque limit) the fit is
+    // capacity-bound: against the verifier, 600 neurons at scale 2 with relative residual
+    // weights had 2-4x smaller V errors than 300 at 0.5, and fewer starts worse than LQR
+    // (README, "Accuracy where no closed form exists"). Where V is the LQR value the Hessian
+    // constraint holds it with beta = 0, at any size.
+    SetDefault("num_hidden", "600");
+    SetDefault("num_points", "6000");
+    SetDefault("weight_scale", "2");
+    SetDefault("residual_weighting", "relative");
     // From the LQR start (exact here when Q R = k^2 I) the whitened Jacobian stays close to
     // orthonormal, so CGNR needs few products and beats the normal equations at every size
     // measured (README, "Spacecraft detumbling at the paper's size").
     SetDefault("linear_solver", "cgnr");
+  } else if (problem == "attitude") {
+    // The detumbling problem's time scale: the rates decay in ~20 s, the attitude follows.
+    SetDefault("horizon", "200");
+    // Six states need more neurons and points than the library's defaults (sized for two);
+    // 300 x 3000 cut the HJB residual 3x against 100 x 400 within ~25 s (README, "Attitude").
+    SetDefault("num_hidden", "300");
+    SetDefault("num_points", "3000");
   }
 }
 
@@ -169,8 +183,11 @@ bool BuildProblem(Pendulum* problem, std::string* error) {
   return true;
 }
 
-bool BuildProblem(Detumbling* problem, std::string* error) {
-  if (!RejectForeignParameters("detumbling", error)) return false;
+namespace {
+
+// --inertia, --q_diag (n values) and --r_diag of a rigid body's problem.
+template <typename Body>
+bool ApplyRigidBodyFlags(Body* problem, std::string* error) {
   Eigen::VectorXd values;
   if (!FLAGS_inertia.empty()) {
     std::string reason;
@@ -185,7 +202,7 @@ bool BuildProblem(Detumbling* problem, std::string* error) {
     problem->UpdateInverse();
   }
   if (!FLAGS_q_diag.empty()) {
-    if (!PositiveList("q_diag", FLAGS_q_diag, 3, &values, error)) return false;
+    if (!PositiveList("q_diag", FLAGS_q_diag, Body::kNumStates, &values, error)) return false;
     problem->state_weight = values;
   }
   if (!FLAGS_r_diag.empty()) {
@@ -197,6 +214,18 @@ bool BuildProblem(Detumbling* problem, std::string* error) {
     problem->control_weight = Eigen::Vector3d(values[0], values[1], values[2]).asDiagonal();
   }
   return ApplyProblemFlags(problem, error);
+}
+
+}  // namespace
+
+bool BuildProblem(Detumbling* problem, std::string* error) {
+  if (!RejectForeignParameters("detumbling", error)) return false;
+  return ApplyRigidBodyFlags(problem, error);
+}
+
+bool BuildProblem(Attitude* problem, std::string* error) {
+  if (!RejectForeignParameters("attitude", error)) return false;
+  return ApplyRigidBodyFlags(problem, error);
 }
 
 }  // namespace xtfc::cli

@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "problems/attitude.h"
 #include "problems/detumbling.h"
 #include "problems/double_integrator.h"
 #include "problems/nonlinear.h"
@@ -35,6 +36,7 @@ bool BuildProblem(DoubleIntegrator* problem, std::string* error);
 bool BuildProblem(Nonlinear* problem, std::string* error);
 bool BuildProblem(Pendulum* problem, std::string* error);
 bool BuildProblem(Detumbling* problem, std::string* error);
+bool BuildProblem(Attitude* problem, std::string* error);
 
 // How cli::Main meets a paper problem: its registry name, its own flags and defaults, and
 // BuildProblem. Another problem's parameter in an older model file is tolerated at its default.

@@ -1,4 +1,4 @@
-// The paper's problems by name: the one name -> type map, for the tools that meet a problem only
+// The paper's problems (and the attitude problem) by name: the one name -> type map, for the tools that meet a problem only
 // as a name (a saved model's, a flag's).
 //
 //   VisitProblem(name, [&](auto problem) { using Problem = decltype(problem); ... });
@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "problems/attitude.h"
 #include "problems/detumbling.h"
 #include "problems/double_integrator.h"
 #include "problems/nonlinear.h"
@@ -21,7 +22,7 @@ namespace xtfc::cli {
 template <typename... Problems>
 struct ProblemList {};
 
-using PaperProblems = ProblemList<DoubleIntegrator, Nonlinear, Pendulum, Detumbling>;
+using PaperProblems = ProblemList<DoubleIntegrator, Nonlinear, Pendulum, Detumbling, Attitude>;
 
 template <typename Problem>
 const char* ProblemName();
@@ -33,6 +34,8 @@ template <>
 inline const char* ProblemName<Pendulum>() { return "pendulum"; }
 template <>
 inline const char* ProblemName<Detumbling>() { return "detumbling"; }
+template <>
+inline const char* ProblemName<Attitude>() { return "attitude"; }
 
 // Calls visit(Problem()) for the problem called name; false if there is none.
 template <typename Visitor, typename... Problems>

@@ -342,8 +342,11 @@ TEST_F(DriverTest, DetumblingAccuracyAndClosedLoop) {
   // Under the torque box the domain's fit loses closed-loop runs from two corners: the first
   // region round removes those losses, so it is kept although the median gap grows (the
   // training-region rule). The fit stays loose (HJB rms ~8% of r at the kinks of the clip), and
-  // the driver says so and exits 4, with every closed-loop start converging.
-  r = Run(XTFC_DETUMBLING, "--u_max=0.5 --output_dir=" + (dir_ / "limited").string());
+  // the driver says so and exits 4, with every closed-loop start converging. (At the driver's
+  // earlier size, where the rule was measured; its defaults take 5x longer.)
+  r = Run(XTFC_DETUMBLING,
+          "--u_max=0.5 --num_hidden=300 --num_points=2000 --weight_scale=0.5 "
+          "--residual_weighting=uniform --output_dir=" + (dir_ / "limited").string());
   ASSERT_EQ(r.code, 4) << r.err;
   EXPECT_NE(r.err.find("verdict: loose fit"), std::string::npos) << r.err;
   j = Summary(dir_ / "limited");
@@ -355,6 +358,47 @@ TEST_F(DriverTest, DetumblingAccuracyAndClosedLoop) {
   EXPECT_TRUE(j["validation"]["max_abs_value_error"].is_null());  // no closed form with limits
   EXPECT_EQ(j["closed_loop"]["converged_fraction"].get<double>(), 1.0);
   EXPECT_LE(j["closed_loop"]["max_control_violation"].get<double>(), 0.0);
+}
+
+// The six-state attitude problem: its own parameters (Q has six entries), nobody else's; a small
+// run verified at a few starts, where no realised cost may beat the trajectory optimum, and its
+// saved model read back by xtfc_eval through the registry.
+TEST_F(DriverTest, AttitudeSixStates) {
+  const struct {
+    const char* args;
+    const char* expect;
+  } cases[] = {
+      {"--q_diag=1,1,1", "--q_diag: expected 6 values"},
+      {"--mass=2", "--mass: not a parameter of the attitude problem"},
+      {"--inertia=1,0,0,0,-2,0,0,0,3", "--inertia: the inertia matrix"},
+      {"--r_diag=1,1,1 --control_weight=1,0,0,0,1,0,0,0,1", "--r_diag: give either"},
+  };
+  for (const auto& c : cases) {
+    const Result r = Run(XTFC_ATTITUDE, c.args);
+    EXPECT_EQ(r.code, 1) << c.args << ": " << r.err;
+    EXPECT_EQ(r.err.rfind("error: " + std::string(c.expect), 0), 0u) << c.args << ": " << r.err;
+  }
+  const fs::path model = dir_ / "attitude.json";
+  const Result r = Run(XTFC_ATTITUDE,
+                       "--num_hidden=60 --num_points=600 --rollout_starts=0 "
+                       "--training_region=domain --mc_trajectories=2 --verify_starts=3 "
+                       "--save_model=" + model.string() + " --output_dir=" + (dir_ / "run").string());
+  ASSERT_NE(r.code, 1) << r.err;
+  ASSERT_NE(r.code, 2) << r.err;
+  const nlohmann::json j = Summary(dir_ / "run");
+  EXPECT_EQ(j["problem"], "attitude");
+  EXPECT_EQ(j["num_states"], 6);
+  EXPECT_EQ(j["settings"]["horizon"], 200.0);
+  EXPECT_EQ(j["verification"]["verified"], 3);
+  EXPECT_EQ(j["verification"]["learned_not_converged"], 0);
+  // J_opt is a minimum over all controls: the learned loop's cost cannot be below it.
+  EXPECT_GE(j["verification"]["median_learned_gap"].get<double>(), -1e-6);
+  EXPECT_GE(j["verification"]["median_lqr_gap"].get<double>(), -1e-6);
+  std::ofstream(dir_ / "states.csv") << "0.1,-0.2,0.05,0.02,0,-0.05\n";
+  const Result e = Run(XTFC_EVAL, "--model=" + model.string() + " --points=" +
+                                      (dir_ / "states.csv").string());
+  EXPECT_EQ(e.code, 0) << e.err;
+  EXPECT_NE(e.out.find("0.1,-0.2,0.05,0.02,0,-0.05,"), std::string::npos) << e.out;
 }
 
 // The paper's constrained Problem 2.

@@ -156,5 +156,30 @@ TYPED_TEST(ProblemTest, SameSeedSameBeta) {
   EXPECT_NE(a.beta(), b.beta());
 }
 
+// A rotation about one fixed axis e by theta(t) has s = tan(theta / 4) e and w = theta' e, so
+// s' = (1 + tan^2(theta / 4)) theta' / 4 e: the kinematics at s = t e, w = c e must give
+// (1 + t^2) c / 4 e; and a rotation about a principal axis has no gyroscopic torque.
+TEST(Attitude, KinematicsOfARotationAboutOneAxis) {
+  Attitude problem;
+  problem.inertia = Eigen::Vector3d(20, 17, 15).asDiagonal();
+  problem.UpdateInverse();
+  const Eigen::Vector3d e = Eigen::Vector3d(1, -2, 2) / 3;
+  const double t = 0.4, c = 0.3;
+  double x[6], a[6];
+  for (int i = 0; i < 3; ++i) {
+    x[i] = t * e[i];
+    x[3 + i] = c * e[i];
+  }
+  problem.Drift(x, a);
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(a[i], 0.25 * (1 + t * t) * c * e[i], 1e-15);
+  const double principal[6] = {0.1, 0.2, -0.1, 0, 0.5, 0};
+  problem.Drift(principal, a);
+  for (int i = 3; i < 6; ++i) EXPECT_NEAR(a[i], 0, 1e-15);
+  // Off a principal axis the body rates precess: w' = -J^-1 (w cross J w).
+  const double general[6] = {0, 0, 0, 0.1, 0.2, 0.3};
+  problem.Drift(general, a);
+  EXPECT_NEAR(a[3], -(0.2 * 15 * 0.3 - 0.3 * 17 * 0.2) / 20, 1e-15);
+}
+
 }  // namespace
 }  // namespace xtfc

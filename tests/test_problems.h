@@ -5,6 +5,7 @@
 #include <random>
 
 #include "gtest/gtest.h"
+#include "problems/attitude.h"
 #include "problems/detumbling.h"
 #include "problems/double_integrator.h"
 #include "problems/nonlinear.h"
@@ -13,7 +14,7 @@
 
 namespace xtfc::testing {
 
-using AllProblems = ::testing::Types<DoubleIntegrator, Nonlinear, Pendulum, Detumbling>;
+using AllProblems = ::testing::Types<DoubleIntegrator, Nonlinear, Pendulum, Detumbling, Attitude>;
 
 // A problem with a non-quadratic exact value, built backwards: choose V*(x) = y + y^2 / 4 with
 // y = x^T S x, B and R = 1; the drift A(x) = (K - c I) grad V* (K skew, so grad V* . K grad V*

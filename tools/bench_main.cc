@@ -32,8 +32,9 @@
 #include "xtfc/cli.h"
 #include "problems/problem_flags.h"
 
-DEFINE_string(problem, "detumbling", "double_integrator, nonlinear, pendulum or detumbling "
-                                     "(give it as --problem=NAME; the driver's defaults apply).");
+DEFINE_string(problem, "detumbling", "double_integrator, nonlinear, pendulum, detumbling or "
+                                     "attitude (give it as --problem=NAME; the driver's defaults "
+                                     "apply).");
 DEFINE_string(settings, "", "Settings to compare, ';'-separated; each a space-separated list "
                             "of driver flags name=value (empty: the defaults).");
 DEFINE_int32(repetitions, 3, "Runs per size and setting (median and min-max are reported).");
@@ -131,10 +132,9 @@ Measurement Measure() {
 }
 
 Measurement MeasureProblem() {
-  if (FLAGS_problem == "double_integrator") return Measure<DoubleIntegrator>();
-  if (FLAGS_problem == "nonlinear") return Measure<Nonlinear>();
-  if (FLAGS_problem == "pendulum") return Measure<Pendulum>();
-  return Measure<Detumbling>();
+  Measurement m;
+  VisitProblem(FLAGS_problem, [&](auto problem) { m = Measure<decltype(problem)>(); });
+  return m;
 }
 
 // One run in a child process; the result comes back through a pipe.
@@ -234,10 +234,11 @@ std::string Describe(const std::string& setting) {
 }
 
 int BenchMain(const std::vector<int>& sizes_hidden, const std::vector<int>& sizes_points) {
-  const std::string problems[] = {"double_integrator", "nonlinear", "pendulum", "detumbling"};
-  if (std::find(std::begin(problems), std::end(problems), FLAGS_problem) == std::end(problems)) {
-    return Fail("--problem: unknown value '" + FLAGS_problem +
-                "' (choices: double_integrator, nonlinear, pendulum, detumbling)");
+  const std::vector<std::string> problems = ProblemNames();
+  if (std::find(problems.begin(), problems.end(), FLAGS_problem) == problems.end()) {
+    std::string choices;
+    for (const std::string& name : problems) choices += (choices.empty() ? "" : ", ") + name;
+    return Fail("--problem: unknown value '" + FLAGS_problem + "' (choices: " + choices + ")");
   }
   if (FLAGS_repetitions < 1) return Fail("--repetitions: must be at least 1");
   const std::vector<std::string> settings = Split(FLAGS_settings, ';');
