@@ -26,6 +26,7 @@ int RunOnSavedModel(const std::string& path, Run&& run) {
   if (path.empty()) return Fail("--model: required");
   SavedModel saved;
   std::string error;
+  if (!RejectTrainingFlags(&error)) return Fail(error);
   if (!LoadModel(path, &saved, &error)) return Fail("--model: " + error);
   int code = kBadInput;
   const bool known = VisitProblem(saved.problem, [&](auto problem) {

@@ -771,6 +771,26 @@ SavedModelFlags GetSavedModelFlags() {
   return {FLAGS_model, FLAGS_points, FLAGS_out, FLAGS_save_model};
 }
 
+bool RejectTrainingFlags(std::string* error) {
+  static const char* const kOnSavedModels[] = {
+      "model",         "points",         "out",           "output_dir",     "seed",
+      "verify_starts", "verify_threads", "verify_tolerance", "fit_tolerance", "cost_gap_tolerance",
+      "save_model"};  // --save_model has its own message (Main)
+  const std::vector<std::string> shared = SharedProblemParameters();
+  for (const auto& flag : OwnFlags({})) {
+    if (flag.is_default ||
+        std::find(std::begin(kOnSavedModels), std::end(kOnSavedModels), flag.name) !=
+            std::end(kOnSavedModels) ||
+        std::find(shared.begin(), shared.end(), flag.name) != shared.end()) {
+      continue;
+    }
+    *error = "--" + flag.name + ": a training setting, not used with --model (the saved model's "
+             "own were used to train it)";
+    return false;
+  }
+  return true;
+}
+
 int CountOutsideTrainingBox(const SavedModel& saved, const PointMatrix& states) {
   int outside = 0;
   for (int r = 0; r < states.rows(); ++r) {

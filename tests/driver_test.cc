@@ -497,12 +497,24 @@ TEST_F(DriverTest, DriverEvaluatesAndVerifiesItsSavedModel) {
       {points + " --u_max=1", "--u_max: not with --model"},
       {points + " --save_model=" + (dir_ / "again.json").string(), "--save_model: not with"},
       {" --verify_starts=2 --out=" + (dir_ / "never.csv").string(), "--out: only with --points"},
+      {points + " --num_hidden=50", "--num_hidden: a training setting, not used with --model"},
+      {" --verify_starts=2 --residual_weighting=relative", "--residual_weighting: a training"},
   };
   for (const auto& c : refused) {
     r = Run(XTFC_NONLINEAR, "--model=" + model.string() + c.args);
     EXPECT_EQ(r.code, 1) << c.args;
     EXPECT_NE(r.err.find(c.expect), std::string::npos) << c.args << ": " << r.err;
   }
+  // The same for the tools on saved models; what acts on a saved model is still accepted.
+  r = Run(XTFC_EVAL, "--model=" + model.string() + points + " --regularization=1e-9");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("--regularization: a training setting"), std::string::npos) << r.err;
+  r = Run(XTFC_VERIFY, "--model=" + model.string() + " --num_starts=2 --max_num_iterations=3");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("--max_num_iterations: a training setting"), std::string::npos) << r.err;
+  r = Run(XTFC_NONLINEAR, "--model=" + model.string() + " --verify_starts=2 --seed=4 "
+                          "--cost_gap_tolerance=0.5 --fit_tolerance=0.5 --verify_threads=1");
+  EXPECT_EQ(r.code, 0) << r.err;
   EXPECT_FALSE(fs::exists(dir_ / "again.json"));
   EXPECT_FALSE(fs::exists(dir_ / "never.csv"));
 }

@@ -274,6 +274,12 @@ struct SavedModelFlags {
 };
 SavedModelFlags GetSavedModelFlags();
 
+// Beside --model a training flag (one of this layer's, other than the shared problem parameters
+// and those that act on a saved model: --model, --points, --out, --output_dir, --seed,
+// --verify_*, --fit_tolerance, --cost_gap_tolerance) would be silently ignored. False, with
+// "--name: ..." in *error, for the first one set.
+bool RejectTrainingFlags(std::string* error);
+
 // V, grad V and u of a saved model at each state of the CSV file points, as CSV on out_path
 // (standard output when empty): the state columns (the input's names, or x1..xn), then V,
 // dV_dx1..dV_dxn and u1..um, each number in the shortest form that reads back to the same double.
@@ -481,6 +487,7 @@ int Main(int argc, char** argv, ProblemCli<Problem> cli = {}) {
   if (!flags.save_model.empty()) {
     return Fail("--save_model: not with --model, which evaluates or verifies a saved model");
   }
+  if (!RejectTrainingFlags(&error)) return Fail(error);
   if (flags.points.empty() && !flags.out.empty()) return Fail("--out: only with --points");
   SavedModel saved;
   if (!LoadModel(flags.model, &saved, &error)) return Fail("--model: " + error);
