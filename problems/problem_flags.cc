@@ -133,10 +133,11 @@ void SetDriverDefaults(const std::string& problem) {
   } else if (problem == "attitude") {
     // The detumbling problem's time scale: the rates decay in ~20 s, the attitude follows.
     SetDefault("horizon", "200");
-    // Six states need more neurons and points than the library's defaults (sized for two);
-    // 300 x 3000 cut the HJB residual 3x against 100 x 400 within ~25 s (README, "Attitude").
-    SetDefault("num_hidden", "300");
-    SetDefault("num_points", "3000");
+    // Six states need more neurons and points than the library's defaults (sized for two): at
+    // 500 x 5000 the verified closed loop stayed within 1e-3 of the optimum and below LQR from
+    // every start, which 300 x 3000 and 400 x 4000 did not (README, "Attitude: six states").
+    SetDefault("num_hidden", "500");
+    SetDefault("num_points", "5000");
   }
 }
 
