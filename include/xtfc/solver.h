@@ -94,10 +94,12 @@ struct SolverOptions {
   // falling by a few per cent per iteration; 1e-12 is just above that floor. 0 disables it.
   double residual_tolerance = 1e-12;
   // Also stop (successfully) once the cost has fallen by less than stall_tolerance, relative,
-  // over the last five accepted steps: at the fit's floor LM only shuffles rounding, and a run
-  // that stopped only at max_num_iterations would read as not converged. (From a poor start
-  // the first accepted steps can gain little before the fast ones: five, not two.) 0: off.
-  double stall_tolerance = 1e-3;
+  // over the last five accepted steps: at the fit's floor LM only shuffles rounding, and where
+  // the features cannot fit the HJB (limits, capacity) it crawls by a fraction of a per cent a
+  // step; a run that stopped only at max_num_iterations would read as not converged. (From a
+  // poor start the first accepted steps can gain little before the fast ones: five, not two.)
+  // 0: off.
+  double stall_tolerance = 1e-2;
   JacobianType jacobian = JacobianType::kStructured;
   // The collocation points' weights in Steps 1b and 2 (hjb_residual.h). kRelative fits the
   // residual relative to r(x); residual_tolerance compares the weighted residual with the
