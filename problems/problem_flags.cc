@@ -20,6 +20,10 @@ DEFINE_double(gravity, 9.81, "Pendulum: gravity g [m/s^2].");
 // Problems 3 and 4.
 DEFINE_string(q_diag, "", "Pendulum, detumbling, attitude: diagonal of Q, n comma-separated "
                           "values (default: ones).");
+// The six-state exact family.
+DEFINE_double(quartic, 1.0, "Exact6: k in V* = y + k y^2 / 4, y = x^T P0 x (0: quadratic V*).");
+DEFINE_double(input_variation, 0.0, "Exact6: b in B(x) = B0 (1 + b x1^2) (0: constant B).");
+DEFINE_uint64(family_seed, 1, "Exact6: seed of P0, S and B0.");
 // Problem 4 and the attitude problem.
 DEFINE_string(r_diag, "", "Detumbling, attitude: diagonal of R, 3 comma-separated values "
                           "(default: ones; --control_weight sets a full R).");
@@ -37,7 +41,8 @@ const std::vector<std::string>& OwnParameters(const std::string& problem) {
       {"nonlinear", {}},
       {"pendulum", {"mass", "length", "inertia_com", "gravity", "q_diag"}},
       {"detumbling", {"q_diag", "r_diag", "inertia"}},
-      {"attitude", {"q_diag", "r_diag", "inertia"}}};
+      {"attitude", {"q_diag", "r_diag", "inertia"}},
+      {"exact6", {"quartic", "input_variation", "family_seed"}}};
   static const std::vector<std::string> kNone;
   const auto it = kParameters.find(problem);
   return it == kParameters.end() ? kNone : it->second;
@@ -222,6 +227,22 @@ bool ApplyRigidBodyFlags(Body* problem, std::string* error) {
 bool BuildProblem(Detumbling* problem, std::string* error) {
   if (!RejectForeignParameters("detumbling", error)) return false;
   return ApplyRigidBodyFlags(problem, error);
+}
+
+bool BuildProblem(ExactFamily6* problem, std::string* error) {
+  if (!RejectForeignParameters("exact6", error)) return false;
+  if (!(std::isfinite(FLAGS_quartic) && FLAGS_quartic >= 0)) {
+    *error = "--quartic: must be non-negative and finite";
+    return false;
+  }
+  if (!(std::isfinite(FLAGS_input_variation) && FLAGS_input_variation >= 0)) {
+    *error = "--input_variation: must be non-negative and finite";
+    return false;
+  }
+  problem->quartic = FLAGS_quartic;
+  problem->input_variation = FLAGS_input_variation;
+  problem->Draw(FLAGS_family_seed);
+  return ApplyProblemFlags(problem, error);
 }
 
 bool BuildProblem(Attitude* problem, std::string* error) {

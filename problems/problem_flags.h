@@ -14,6 +14,7 @@
 #include "problems/attitude.h"
 #include "problems/detumbling.h"
 #include "problems/double_integrator.h"
+#include "problems/exact_family.h"
 #include "problems/nonlinear.h"
 #include "problems/pendulum.h"
 #include "problems/registry.h"
@@ -37,6 +38,7 @@ bool BuildProblem(Nonlinear* problem, std::string* error);
 bool BuildProblem(Pendulum* problem, std::string* error);
 bool BuildProblem(Detumbling* problem, std::string* error);
 bool BuildProblem(Attitude* problem, std::string* error);
+bool BuildProblem(ExactFamily6* problem, std::string* error);
 
 // How cli::Main meets a paper problem: its registry name, its own flags and defaults, and
 // BuildProblem. Another problem's parameter in an older model file is tolerated at its default.

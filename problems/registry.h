@@ -1,4 +1,4 @@
-// The paper's problems (and the attitude problem) by name: the one name -> type map, for the tools that meet a problem only
+// The paper's problems (and the attitude problem and the six-state exact family) by name: the one name -> type map, for the tools that meet a problem only
 // as a name (a saved model's, a flag's).
 //
 //   VisitProblem(name, [&](auto problem) { using Problem = decltype(problem); ... });
@@ -14,6 +14,7 @@
 #include "problems/attitude.h"
 #include "problems/detumbling.h"
 #include "problems/double_integrator.h"
+#include "problems/exact_family.h"
 #include "problems/nonlinear.h"
 #include "problems/pendulum.h"
 
@@ -22,7 +23,8 @@ namespace xtfc::cli {
 template <typename... Problems>
 struct ProblemList {};
 
-using PaperProblems = ProblemList<DoubleIntegrator, Nonlinear, Pendulum, Detumbling, Attitude>;
+using PaperProblems =
+    ProblemList<DoubleIntegrator, Nonlinear, Pendulum, Detumbling, Attitude, ExactFamily6>;
 
 template <typename Problem>
 const char* ProblemName();
@@ -36,6 +38,8 @@ template <>
 inline const char* ProblemName<Detumbling>() { return "detumbling"; }
 template <>
 inline const char* ProblemName<Attitude>() { return "attitude"; }
+template <>
+inline const char* ProblemName<ExactFamily6>() { return "exact6"; }
 
 // Calls visit(Problem()) for the problem called name; false if there is none.
 template <typename Visitor, typename... Problems>

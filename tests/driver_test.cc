@@ -401,6 +401,24 @@ TEST_F(DriverTest, AttitudeSixStates) {
   EXPECT_NE(e.out.find("0.1,-0.2,0.05,0.02,0,-0.05,"), std::string::npos) << e.out;
 }
 
+// The six-state exact family: with k = 0 V* is quadratic, which the Hessian constraint holds
+// exactly, also with a state-dependent B; its own parameters are checked.
+TEST_F(DriverTest, ExactSixStatesQuadratic) {
+  for (const char* args : {"--quartic=-1", "--input_variation=nan", "--inertia=1,0,0,0,1,0,0,0,1"}) {
+    const Result r = Run(XTFC_EXACT6, args);
+    EXPECT_EQ(r.code, 1) << args << ": " << r.err;
+  }
+  const Result r = Run(XTFC_EXACT6, "--quartic=0 --input_variation=0.5 --mc_trajectories=2 "
+                                    "--output_dir=" + (dir_ / "run").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json j = Summary(dir_ / "run");
+  EXPECT_EQ(j["num_states"], 6);
+  EXPECT_LE(j["validation"]["max_abs_value_error"].get<double>() /
+                j["validation"]["max_abs_exact_value"].get<double>(),
+            1e-10);
+  EXPECT_LE(j["validation"]["max_abs_control_error"].get<double>(), 1e-9);
+}
+
 // The paper's constrained Problem 2.
 TEST_F(DriverTest, NonlinearWithControlLimit) {
   const Result r = Run(XTFC_NONLINEAR, "--u_max=0.5 --mc_trajectories=100 --output_dir=" +

@@ -57,15 +57,22 @@ TYPED_TEST(ProblemTest, LinearizationMatchesFiniteDifferences) {
     problem.Drift(xm, am);
     for (int i = 0; i < n; ++i) EXPECT_NEAR(lin.a(i, c), (ap[i] - am[i]) / (2 * h), 1e-8);
   }
-  // r(x) = x^T Q x for these quadratic costs (up to the central-difference Hessian's rounding).
-  double x[n];
-  for (int i = 0; i < n; ++i) x[i] = 0.3 - 0.2 * i;
+  // r(x) = x^T Q x + O(|x|^4) (every cost here is even), so r(t x) / t^2 -> x^T Q x: exact for
+  // the quadratic costs up to the central-difference Hessian's rounding.
+  const double t = 1e-3;
+  double x[n], tx[n];
+  for (int i = 0; i < n; ++i) {
+    x[i] = 0.3 - 0.2 * i;
+    tx[i] = t * x[i];
+  }
   const Eigen::Map<const Eigen::VectorXd> xv(x, n);
-  EXPECT_NEAR(xv.dot(lin.q * xv), problem.StateCost(x), 1e-9);
+  const double quadratic = xv.dot(lin.q * xv);
+  EXPECT_NEAR(quadratic, problem.StateCost(tx) / (t * t), 1e-9 + 1e-5 * quadratic);
 }
 
-// The exact solution, where known, solves the HJB: the functor's core gives residual ~0. Vx of
-// the exact quadratic V is taken by central differences, exact for a quadratic up to rounding.
+// The exact solution, where known, solves the HJB: the functor's core gives residual ~0 (relative
+// to r). Vx of the exact V is taken by the five-point central difference, exact up to rounding
+// for the polynomials of degree <= 4 that every exact V here is.
 TYPED_TEST(ProblemTest, ExactValueHasZeroResidual) {
   using Problem = TypeParam;
   constexpr int n = Problem::kNumStates;
@@ -82,22 +89,60 @@ TYPED_TEST(ProblemTest, ExactValueHasZeroResidual) {
     double v;
     ASSERT_TRUE(ExactValue(problem, x, &v));
     double vx[n];
+    const double h = 0.25;
     for (int i = 0; i < n; ++i) {
-      double xp[n], xm[n], vp, vm;
-      for (int k = 0; k < n; ++k) xp[k] = xm[k] = x[k];
-      xp[i] += 0.5;
-      xm[i] -= 0.5;
-      ExactValue(problem, xp, &vp);
-      ExactValue(problem, xm, &vm);
-      vx[i] = vp - vm;
+      double f[4];
+      const double shifts[4] = {-2 * h, -h, h, 2 * h};
+      for (int q = 0; q < 4; ++q) {
+        double xs[n];
+        for (int k = 0; k < n; ++k) xs[k] = x[k];
+        xs[i] += shifts[q];
+        ExactValue(problem, xs, &f[q]);
+      }
+      vx[i] = (f[0] - 8 * f[1] + 8 * f[2] - f[3]) / (12 * h);
     }
     double a[n], b[n * m], u[m], u_exact[m];
     problem.Drift(x, a);
     problem.InputMatrix(x, b);
-    const double res = HjbResidual<double, n, m>(law, a, b, problem.StateCost(x), vx, u);
-    EXPECT_LT(std::abs(res), 1e-12) << p;
+    const double r = problem.StateCost(x);
+    const double res = HjbResidual<double, n, m>(law, a, b, r, vx, u);
+    EXPECT_LT(std::abs(res), 1e-12 * (1 + r)) << p;
     ASSERT_TRUE(ExactControl(problem, x, u_exact));
-    for (int k = 0; k < m; ++k) EXPECT_NEAR(u[k], u_exact[k], 1e-12);
+    for (int k = 0; k < m; ++k) EXPECT_NEAR(u[k], u_exact[k], 1e-12 * (1 + std::abs(u_exact[k])));
+  }
+}
+
+// The six-state family is exact with a state-dependent B too, and quadratic at k = 0.
+TEST(ExactFamily6, ExactWithStateDependentInputAndWhenQuadratic) {
+  for (const auto& [quartic, variation] : {std::pair{1.0, 0.5}, std::pair{0.0, 0.0}}) {
+    ExactFamily6 problem;
+    problem.quartic = quartic;
+    problem.input_variation = variation;
+    problem.Draw(7);
+    const ControlLaw<2> law = MakeControlLaw(problem);
+    const PointMatrix points = testing::RandomPoints(problem, 100, 5);
+    for (int p = 0; p < points.rows(); ++p) {
+      const double* x = points.row(p).data();
+      // Vx by Jets through ExactValue's formula: V = y + k y^2 / 4.
+      using Jet = ceres::Jet<double, 6>;
+      Jet xj[6];
+      for (int i = 0; i < 6; ++i) xj[i] = Jet(x[i], i);
+      Jet y(0.0);
+      for (int i = 0; i < 6; ++i) {
+        for (int j = 0; j < 6; ++j) y += xj[i] * problem.p0(i, j) * xj[j];
+      }
+      const Jet v = y + 0.25 * quartic * y * y;
+      double exact;
+      ASSERT_TRUE(problem.ExactValue(x, &exact));
+      EXPECT_NEAR(v.a, exact, 1e-13 * (1 + exact));
+      double a[6], b[12], u[2];
+      problem.Drift(x, a);
+      problem.InputMatrix(x, b);
+      const double r = problem.StateCost(x);
+      const double res = HjbResidual<double, 6, 2>(law, a, b, r, v.v.data(), u);
+      EXPECT_LT(std::abs(res), 1e-12 * (1 + r)) << p;
+      if (variation > 0) EXPECT_NE(b[0], problem.b0(0, 0));
+    }
   }
 }
 

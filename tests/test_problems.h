@@ -8,13 +8,15 @@
 #include "problems/attitude.h"
 #include "problems/detumbling.h"
 #include "problems/double_integrator.h"
+#include "problems/exact_family.h"
 #include "problems/nonlinear.h"
 #include "problems/pendulum.h"
 #include "xtfc/xtfc.h"
 
 namespace xtfc::testing {
 
-using AllProblems = ::testing::Types<DoubleIntegrator, Nonlinear, Pendulum, Detumbling, Attitude>;
+using AllProblems =
+    ::testing::Types<DoubleIntegrator, Nonlinear, Pendulum, Detumbling, Attitude, ExactFamily6>;
 
 // A problem with a non-quadratic exact value, built backwards: choose V*(x) = y + y^2 / 4 with
 // y = x^T S x, B and R = 1; the drift A(x) = (K - c I) grad V* (K skew, so grad V* . K grad V*

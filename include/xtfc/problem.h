@@ -172,21 +172,28 @@ Linearization Linearize(const Problem& problem) {
     for (int k = 0; k < m; ++k) lin.b(i, k) = b[i * m + k];
   }
 
-  // The Hessian of r as central differences of its Jet gradient: exact up to rounding when r is
-  // quadratic, O(h^2) otherwise. Nested Jets would be exact but need every constant in the
-  // user's r to be written as T(...).
-  const double h = 1e-4;
-  for (int c = 0; c < n; ++c) {
-    Jet xp[n];
-    Jet xm[n];
-    for (int i = 0; i < n; ++i) {
-      xp[i] = Jet(i == c ? h : 0.0, i);
-      xm[i] = Jet(i == c ? -h : 0.0, i);
+  // The Hessian of r as central differences of its Jet gradient, Richardson-extrapolated over h
+  // and h / 2: the O(h^2) term cancels, so it is exact up to rounding when r is a polynomial of
+  // degree <= 5 (the plain difference was off by ~1e-9 where r has quartic terms, enough to show
+  // in V's error where V* is the LQR value), O(h^4) otherwise. Nested Jets would be exact but need
+  // every constant in the user's r to be written as T(...).
+  auto difference = [&](double h) {
+    Eigen::MatrixXd d(n, n);
+    for (int c = 0; c < n; ++c) {
+      Jet xp[n];
+      Jet xm[n];
+      for (int i = 0; i < n; ++i) {
+        xp[i] = Jet(i == c ? h : 0.0, i);
+        xm[i] = Jet(i == c ? -h : 0.0, i);
+      }
+      const Jet rp = problem.StateCost(xp);
+      const Jet rm = problem.StateCost(xm);
+      d.col(c) = 0.25 * (rp.v - rm.v) / h;
     }
-    const Jet rp = problem.StateCost(xp);
-    const Jet rm = problem.StateCost(xm);
-    lin.q.col(c) = 0.25 * (rp.v - rm.v) / h;
-  }
+    return d;
+  };
+  const double h = 1e-3;
+  lin.q = (4.0 * difference(0.5 * h) - difference(h)) / 3.0;
   lin.q = 0.5 * (lin.q + lin.q.transpose()).eval();
   return lin;
 }
