@@ -11,8 +11,8 @@
 // choice of Q and R makes V quadratic: there is no closed form, so the driver's answer is checked
 // by the trajectory-optimisation verifier (--verify_starts).
 //
-// MRPs are singular at theta = 2 pi only; inside the domain, and along the optimal trajectories
-// from it (which turn the short way), |s| < 1 and no shadow-set switch is needed.
+// MRPs are singular at theta = 2 pi only, and no shadow-set switch is made: the closed loops from
+// the domain stay well inside |s| < 1 (their states reach |s_i| ~ 0.46).
 
 #ifndef XTFC_PROBLEMS_ATTITUDE_H_
 #define XTFC_PROBLEMS_ATTITUDE_H_

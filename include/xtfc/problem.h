@@ -174,9 +174,9 @@ Linearization Linearize(const Problem& problem) {
 
   // The Hessian of r as central differences of its Jet gradient, Richardson-extrapolated over h
   // and h / 2: the O(h^2) term cancels, so it is exact up to rounding when r is a polynomial of
-  // degree <= 5 (the plain difference was off by ~1e-9 where r has quartic terms, enough to show
-  // in V's error where V* is the LQR value), O(h^4) otherwise. Nested Jets would be exact but need
-  // every constant in the user's r to be written as T(...).
+  // degree <= 5, O(h^4) otherwise. (A plain difference errs by ~h^2 times r's fourth derivatives,
+  // which shows in V wherever the Hessian constraint pins V's quadratic part to the LQR value.)
+  // Nested Jets would be exact but need every constant in the user's r to be written as T(...).
   auto difference = [&](double h) {
     Eigen::MatrixXd d(n, n);
     for (int c = 0; c < n; ++c) {
