@@ -29,8 +29,7 @@ struct Attitude {
   static constexpr int kNumStates = 6;
   static constexpr int kNumControls = 3;
 
-  Attitude() {
-    inertia << 20, 1.2, 0.9, 1.2, 17, 1.4, 0.9, 1.4, 15;
+  Attitude() : inertia(PaperInertia()) {
     UpdateInverse();
     domain.lower << -0.3, -0.3, -0.3, -0.1, -0.1, -0.1;
     domain.upper << 0.3, 0.3, 0.3, 0.1, 0.1, 0.1;

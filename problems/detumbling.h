@@ -36,14 +36,16 @@ void TorqueFreeRates(const Eigen::Matrix3d& inertia, const Eigen::Matrix3d& iner
   }
 }
 
+// The paper's spacecraft inertia matrix [kg m^2] (also the attitude problem's default).
+inline Eigen::Matrix3d PaperInertia() {
+  return (Eigen::Matrix3d() << 20, 1.2, 0.9, 1.2, 17, 1.4, 0.9, 1.4, 15).finished();
+}
+
 struct Detumbling {
   static constexpr int kNumStates = 3;
   static constexpr int kNumControls = 3;
 
-  Detumbling() {
-    inertia << 20, 1.2, 0.9, 1.2, 17, 1.4, 0.9, 1.4, 15;
-    UpdateInverse();
-  }
+  Detumbling() : inertia(PaperInertia()) { UpdateInverse(); }
 
   // Call after changing inertia.
   void UpdateInverse() { inertia_inverse = inertia.inverse(); }
