@@ -265,6 +265,7 @@ TEST_F(DriverTest, BadInputFailsCleanly) {
       {"--fit_tolerance=0", "--fit_tolerance"},
       {"--cost_gap_tolerance=nan", "--cost_gap_tolerance"},
       {"--stall_tolerance=-1", "--stall_tolerance"},
+      {"--residual_weighting=inverse", "--residual_weighting: unknown value"},
       {"--mc_trajectories=2147483647", "--mc_trajectories"},
       {"--num_hidden=1000000000", "--num_points/--num_hidden: 400 x 1000000000 needs about"},
       {"--num_points=2147483647", "--num_points/--num_hidden"},
