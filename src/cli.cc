@@ -814,8 +814,51 @@ int WarnOutsideTrainingBox(const SavedModel& saved, const PointMatrix& states) {
   return outside;
 }
 
+namespace {
+
+// gflags meets an unknown flag or a value it cannot parse with its own "ERROR: ..." line; each
+// is checked here first, so every input error is one "error: --flag: reason" line and exit 1.
+void CheckFlagsParse(int argc, char** argv) {
+  for (int i = 1; i < argc; ++i) {
+    std::string arg = argv[i];
+    if (arg == "--") break;
+    if (arg.size() < 2 || arg[0] != '-') continue;
+    arg = arg.substr(arg[1] == '-' ? 2 : 1);
+    const size_t eq = arg.find('=');
+    const std::string name = arg.substr(0, eq);
+    gflags::CommandLineFlagInfo info;
+    if (!gflags::GetCommandLineFlagInfo(name.c_str(), &info)) {
+      // --noname negates a bool flag.
+      if (eq == std::string::npos && name.rfind("no", 0) == 0 &&
+          gflags::GetCommandLineFlagInfo(name.substr(2).c_str(), &info) && info.type == "bool") {
+        continue;
+      }
+      std::exit(Fail("--" + name + ": unknown flag"));
+    }
+    // gflags' own flag-file and environment flags read files and variables: gflags checks them.
+    if (name == "flagfile" || name == "fromenv" || name == "tryfromenv") continue;
+    std::string value;
+    if (eq != std::string::npos) {
+      value = arg.substr(eq + 1);
+    } else if (info.type == "bool") {
+      continue;
+    } else if (i + 1 < argc) {
+      value = argv[++i];
+    } else {
+      std::exit(Fail("--" + name + ": needs a value"));
+    }
+    // Sets it as the parse below will: the command line's last value wins either way.
+    if (gflags::SetCommandLineOption(name.c_str(), value.c_str()).empty()) {
+      std::exit(Fail("--" + name + ": '" + value + "' is not a valid " + info.type));
+    }
+  }
+}
+
+}  // namespace
+
 void Init(const char* usage, int* argc, char*** argv) {
   gflags::SetUsageMessage(usage);
+  CheckFlagsParse(*argc, *argv);
   gflags::ParseCommandLineFlags(argc, argv, true);
   google::InitGoogleLogging((*argv)[0]);
   FLAGS_logtostderr = true;

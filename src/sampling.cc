@@ -1,7 +1,10 @@
 #include "xtfc/sampling.h"
 
+#include <algorithm>
 #include <cmath>
 #include <random>
+#include <set>
+#include <vector>
 
 #include "boost/random/sobol.hpp"
 #include "glog/logging.h"
@@ -142,17 +145,48 @@ PointMatrix ValidationPoints(const Eigen::VectorXd& lower, const Eigen::VectorXd
   return unit;
 }
 
+namespace {
+
+// How many of count spread points are corners: all 2^n when they fit, else half of count, so
+// that a high-dimensional box still gets interior (or face) points.
+int NumCorners(int n, int count) {
+  if (n < 30 && count >= (1LL << n)) return 1 << n;
+  return std::max(1, count / 2);
+}
+
+// Writes corners rows of the box's corners: all of them, x1 fastest, when corners = 2^n, else
+// distinct corners drawn from seed, so that every coordinate takes both bounds.
+void FillCorners(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper, int corners,
+                 uint64_t seed, PointMatrix* points) {
+  const int n = static_cast<int>(lower.size());
+  if (n < 30 && corners == (1 << n)) {
+    for (int i = 0; i < corners; ++i) {
+      for (int c = 0; c < n; ++c) (*points)(i, c) = ((i >> c) & 1) ? upper[c] : lower[c];
+    }
+    return;
+  }
+  std::mt19937_64 engine(seed);
+  std::bernoulli_distribution coin(0.5);
+  std::set<std::vector<bool>> drawn;
+  std::vector<bool> corner(n);
+  for (int i = 0; i < corners;) {
+    for (int c = 0; c < n; ++c) corner[c] = coin(engine);
+    if (!drawn.insert(corner).second) continue;
+    for (int c = 0; c < n; ++c) (*points)(i, c) = corner[c] ? upper[c] : lower[c];
+    ++i;
+  }
+}
+
+}  // namespace
+
 PointMatrix SpreadPoints(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper, int count,
                          uint64_t seed) {
   const int n = static_cast<int>(lower.size());
   CHECK_GT(count, 0);
   CHECK_EQ(upper.size(), n);
-  // The corners (2^n, or the first `count` of them), x1 fastest.
-  const int corners = n < 30 ? std::min<long long>(count, 1LL << n) : count;
+  const int corners = NumCorners(n, count);
   PointMatrix points(count, n);
-  for (int i = 0; i < corners; ++i) {
-    for (int c = 0; c < n; ++c) points(i, c) = ((i >> c) & 1) ? upper[c] : lower[c];
-  }
+  FillCorners(lower, upper, corners, DeriveSeed(seed, 1), &points);
   if (count > corners) {
     points.bottomRows(count - corners) =
         SamplePoints(Sampling::kHalton, lower, upper, count - corners, seed);
@@ -164,7 +198,7 @@ PointMatrix BoundaryPoints(const Eigen::VectorXd& lower, const Eigen::VectorXd& 
                            uint64_t seed) {
   const int n = static_cast<int>(lower.size());
   PointMatrix points = SpreadPoints(lower, upper, count, seed);
-  const int corners = n < 30 ? std::min<long long>(count, 1LL << n) : count;
+  const int corners = NumCorners(n, count);
   // Past the corners, each Halton point moves to a face: coordinate k % n to its lower bound on
   // even k, its upper bound on odd k, so every face gets its share.
   for (int i = corners; i < count; ++i) {

@@ -27,8 +27,9 @@ namespace internal {
 
 int TubeStarts(const TrainingRegionOptions& options, int num_states) {
   if (options.starts > 0) return options.starts;
-  const int corners = num_states < 20 ? 1 << num_states : 1 << 20;
-  return corners + 16 * num_states;
+  // Every corner up to six states; above, 64 (of which BoundaryPoints draws half as corners),
+  // so the runs grow with n, not 2^n.
+  return (num_states <= 6 ? 1 << num_states : 64) + 16 * num_states;
 }
 
 PointMatrix JitterAround(const std::vector<double>& states, int num_states, int count,

@@ -44,11 +44,12 @@ if(XTFC_BUILD_DRIVERS)
     XTFC_DETUMBLING="$<TARGET_FILE:xtfc_detumbling>"
     XTFC_ATTITUDE="$<TARGET_FILE:xtfc_attitude>"
     XTFC_EXACT6="$<TARGET_FILE:xtfc_exact6>"
+    XTFC_CHAIN="$<TARGET_FILE:xtfc_chain>"
     XTFC_EVAL="$<TARGET_FILE:xtfc_eval>"
     XTFC_VERIFY="$<TARGET_FILE:xtfc_verify>"
     XTFC_EXPORT="$<TARGET_FILE:xtfc_export>")
   add_dependencies(driver_test xtfc_double_integrator xtfc_nonlinear xtfc_pendulum
-    xtfc_detumbling xtfc_attitude xtfc_exact6 xtfc_eval xtfc_verify xtfc_export)
+    xtfc_detumbling xtfc_attitude xtfc_exact6 xtfc_chain xtfc_eval xtfc_verify xtfc_export)
   gtest_discover_tests(driver_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endif()
 

@@ -278,6 +278,13 @@ TEST_F(DriverTest, BadInputFailsCleanly) {
       {"--rollout_threads=0", "--rollout_threads"},
       {"--mass=-5", "--mass: not a parameter of the double_integrator problem"},
       {"--inertia=1,0,0,0,2,0,0,0,3", "--inertia: not a parameter of the double_integrator"},
+      // gflags' own parse errors, in the drivers' one-line form.
+      {"--no_such_flag=1", "--no_such_flag: unknown flag"},
+      {"--nonum_hidden", "--nonum_hidden: unknown flag"},
+      {"--num_hidden=abc", "--num_hidden: 'abc' is not a valid int32"},
+      {"--num_hidden=1e9", "--num_hidden: '1e9' is not a valid int32"},
+      {"--whiten=maybe", "--whiten: 'maybe' is not a valid bool"},
+      {"--horizon=", "--horizon: '' is not a valid double"},
   };
   const fs::path out = dir_ / "never";
   for (const auto& c : cases) {
@@ -418,6 +425,52 @@ TEST_F(DriverTest, ExactSixStatesQuadratic) {
                 j["validation"]["max_abs_exact_value"].get<double>(),
             1e-10);
   EXPECT_LE(j["validation"]["max_abs_control_error"].get<double>(), 1e-9);
+}
+
+// The chain's length is a flag: each length runs its own instantiation, a saved model brings its
+// own back, and a length not built is refused before any work.
+TEST_F(DriverTest, ChainLengthIsAFlag) {
+  for (const char* args : {"--oscillators=7", "--oscillators=1", "--oscillators=3x",
+                           "--oscillators=", "--hardening=-1", "--dissipation=0",
+                           "--stiffness=inf", "--quartic=1"}) {
+    const Result r = Run(XTFC_CHAIN, std::string(args) + " --output_dir=" + (dir_ / "bad").string());
+    EXPECT_EQ(r.code, 1) << args << ": " << r.err;
+    EXPECT_NE(r.err.find("error: "), std::string::npos) << args << ": " << r.err;
+    EXPECT_FALSE(fs::exists(dir_ / "bad")) << args;
+  }
+  // Quadratic V* (hardening 0) is the LQR value, which the Hessian constraint holds exactly.
+  const fs::path model = dir_ / "chain.json";
+  Result r = Run(XTFC_CHAIN, "--oscillators=2 --hardening=0 --mc_trajectories=0 --save_model=" +
+                                 model.string() + " --output_dir=" + (dir_ / "run").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  nlohmann::json j = Summary(dir_ / "run");
+  EXPECT_EQ(j["problem"], "chain");
+  EXPECT_EQ(j["num_states"], 4);
+  EXPECT_LE(j["validation"]["max_abs_value_error"].get<double>() /
+                j["validation"]["max_abs_exact_value"].get<double>(),
+            1e-10);
+  // The model's length picks the driver: four columns in, V* = |p|^2 / 2 + springs out.
+  {
+    std::ofstream points(dir_ / "points.csv");
+    points << "q1,q2,p1,p2\n0.5,-0.25,0.125,1\n";
+  }
+  r = Run(XTFC_CHAIN, "--model=" + model.string() + " --points=" + (dir_ / "points.csv").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  std::istringstream out(r.out);
+  std::string header, row;
+  std::getline(out, header);
+  std::getline(out, row);
+  EXPECT_EQ(header.rfind("q1,q2,p1,p2,V,", 0), 0u) << header;
+  std::vector<double> fields;
+  std::stringstream cells(row);
+  for (std::string cell; std::getline(cells, cell, ',');) fields.push_back(std::stod(cell));
+  ASSERT_GE(fields.size(), 5u) << row;
+  const double exact = 0.5 * (0.125 * 0.125 + 1.0) + 0.5 * (0.25 + 0.75 * 0.75);
+  EXPECT_NEAR(fields[4], exact, 1e-10 * exact) << row;
+  // A length beside a model is the model's to give.
+  r = Run(XTFC_CHAIN, "--model=" + model.string() + " --oscillators=3 --points=" +
+                          (dir_ / "points.csv").string());
+  EXPECT_EQ(r.code, 1) << r.err;
 }
 
 // The paper's constrained Problem 2.

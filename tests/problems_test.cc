@@ -146,6 +146,41 @@ TEST(ExactFamily6, ExactWithStateDependentInputAndWhenQuadratic) {
   }
 }
 
+// One link of the chain is a damped hardening Duffing oscillator driven by u; a chain is exact
+// only where its construction holds (R = 1, no limit).
+TEST(Chain, OneLinkIsADuffingOscillatorAndLimitsEndTheClosedForm) {
+  Chain<1> duffing;
+  duffing.stiffness = 2.0;
+  duffing.hardening = 0.5;
+  duffing.dissipation = 0.3;
+  duffing.input_gain = 1.5;
+  const double x[2] = {0.7, -0.4};
+  double a[2], b[2];
+  duffing.Drift(x, a);
+  duffing.InputMatrix(x, b);
+  const double spring = 2.0 * (0.7 + 0.5 * 0.7 * 0.7 * 0.7);
+  EXPECT_NEAR(a[0], -0.4 - 0.3 * spring, 1e-15);
+  EXPECT_NEAR(a[1], -spring - 0.3 * -0.4, 1e-15);
+  EXPECT_EQ(b[0], 0.0);
+  EXPECT_EQ(b[1], 1.5);
+  EXPECT_NEAR(duffing.StateCost(x), 0.3 * (spring * spring + 0.16) + 0.25 * 0.6 * 0.6, 1e-15);
+  double v, u;
+  ASSERT_TRUE(duffing.ExactValue(x, &v));
+  EXPECT_NEAR(v, 0.08 + 2.0 * (0.245 + 0.125 * std::pow(0.7, 4)), 1e-15);
+  ASSERT_TRUE(duffing.ExactControl(x, &u));
+  EXPECT_NEAR(u, 0.3, 1e-15);
+
+  Chain<3> chain;
+  chain.control_limits.type = ControlLimitType::kClip;
+  chain.control_limits.lower.setConstant(-0.5);
+  chain.control_limits.upper.setConstant(0.5);
+  const double y[6] = {0.1, 0.2, 0.3, 0.4, 0.5, 0.6};
+  EXPECT_FALSE(chain.ExactValue(y, &v));
+  chain.control_limits.type = ControlLimitType::kNone;
+  chain.control_weight(0, 0) = 2.0;
+  EXPECT_FALSE(chain.ExactValue(y, &v));
+}
+
 // Both cost functions: the autodiff one against Ceres' numeric derivatives, and the structured
 // one against the autodiff one (1e-10 relative: both are exact up to rounding).
 TYPED_TEST(ProblemTest, ResidualJacobians) {

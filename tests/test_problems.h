@@ -6,6 +6,7 @@
 
 #include "gtest/gtest.h"
 #include "problems/attitude.h"
+#include "problems/chain.h"
 #include "problems/detumbling.h"
 #include "problems/double_integrator.h"
 #include "problems/exact_family.h"
@@ -15,8 +16,8 @@
 
 namespace xtfc::testing {
 
-using AllProblems =
-    ::testing::Types<DoubleIntegrator, Nonlinear, Pendulum, Detumbling, Attitude, ExactFamily6>;
+using AllProblems = ::testing::Types<DoubleIntegrator, Nonlinear, Pendulum, Detumbling, Attitude,
+                                     ExactFamily6, Chain<2>, Chain<5>>;
 
 // A problem with a non-quadratic exact value, built backwards: choose V*(x) = y + y^2 / 4 with
 // y = x^T S x, B and R = 1; the drift A(x) = (K - c I) grad V* (K skew, so grad V* . K grad V*

@@ -42,9 +42,10 @@ PointMatrix SamplePoints(Sampling sampling, const Eigen::VectorXd& lower,
 PointMatrix ValidationPoints(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
                              uint64_t seed);
 
-// count points spread over the whole closed box, its corners first: the box's 2^n corners (the
-// first count of them when count < 2^n), then shifted Halton points from seed. For checks that
-// must reach the box's extremes, such as verification starts.
+// count points spread over the whole closed box, its corners first: the box's 2^n corners when
+// count >= 2^n, else count / 2 distinct corners drawn from seed (every coordinate at both bounds,
+// and interior points left in a high-dimensional box), then shifted Halton points from seed. For
+// checks that must reach the box's extremes, such as verification starts.
 PointMatrix SpreadPoints(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper, int count,
                          uint64_t seed);
 

@@ -52,7 +52,7 @@ struct TrainingRegionOptions {
   // model's closed loop visited outside the region.
   int rounds = 2;
   // Closed-loop starts on the domain's boundary (BoundaryPoints: the corners first). 0: the
-  // 2^n corners and 16 per state.
+  // 2^n corners (64 above six states) and 16 per state.
   int starts = 0;
   // Collocation points added around the visited states, as a share of num_points.
   double point_share = 0.5;

@@ -1,0 +1,91 @@
+// xtfc_chain: a chain of K coupled nonlinear oscillators (problems/chain.h), 2K states, with an
+// exact value function, to measure what each added state costs.
+//
+//   xtfc_chain [--oscillators=3] [--hardening=1] [--stiffness=1] [--dissipation=0.5] [flags]
+//
+// Written against the installed headers only, as a user's problem would be; the length picks
+// the compiled instantiation.
+
+#include <cerrno>
+#include <cstdlib>
+#include <string>
+
+#include "problems/chain_driver.h"
+#include "xtfc/model_io.h"
+
+DEFINE_int32(oscillators, 3, "Number of oscillators K (2K states): 2 to 5.");
+DEFINE_double(stiffness, 1.0, "Spring stiffness kappa.");
+DEFINE_double(hardening, 1.0, "Spring hardening beta (kappa (d^2/2 + beta d^4/4)); 0 makes the "
+                              "value quadratic.");
+DEFINE_double(dissipation, 0.5, "Damping c on every coordinate.");
+
+namespace {
+
+// The value of --name on the command line (its last occurrence), or "" without one.
+std::string FindFlag(int argc, char** argv, const std::string& name) {
+  std::string value;
+  for (int i = 1; i < argc; ++i) {
+    std::string arg = argv[i];
+    if (arg == "--") break;
+    if (arg.rfind("--", 0) == 0) {
+      arg = arg.substr(2);
+    } else if (arg.rfind("-", 0) == 0) {
+      arg = arg.substr(1);
+    } else {
+      continue;
+    }
+    if (arg == name && i + 1 < argc) {
+      value = argv[++i];
+    } else if (arg.rfind(name + "=", 0) == 0) {
+      value = arg.substr(name.size() + 1);
+    }
+  }
+  return value;
+}
+
+bool ParseLength(const std::string& text, int* k) {
+  if (text.empty()) return false;
+  char* end = nullptr;
+  errno = 0;
+  const long value = std::strtol(text.c_str(), &end, 10);
+  if (errno != 0 || *end != '\0' || value < xtfc::cli::kMinOscillators ||
+      value > xtfc::cli::kMaxOscillators) {
+    return false;
+  }
+  *k = static_cast<int>(value);
+  return true;
+}
+
+template <int K>
+int Dispatch(int k, int argc, char** argv) {
+  if constexpr (K > xtfc::cli::kMaxOscillators) {
+    return xtfc::cli::Fail("--oscillators: no driver for " + std::to_string(k));
+  } else {
+    return k == K ? xtfc::cli::ChainMain<K>(argc, argv) : Dispatch<K + 1>(k, argc, argv);
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const std::string range = std::to_string(xtfc::cli::kMinOscillators) + " to " +
+                            std::to_string(xtfc::cli::kMaxOscillators);
+  int k = FLAGS_oscillators;
+  const std::string given = FindFlag(argc, argv, "oscillators");
+  if (!given.empty() && !ParseLength(given, &k)) {
+    return xtfc::cli::Fail("--oscillators: must be an integer from " + range + ", got '" + given +
+                           "'");
+  }
+  // A saved model fixes the length; an unreadable file is left to the driver to report.
+  const std::string model = FindFlag(argc, argv, "model");
+  xtfc::SavedModel saved;
+  std::string error;
+  if (!model.empty() && xtfc::LoadModel(model, &saved, &error) && saved.problem == "chain") {
+    const auto found = saved.problem_parameters.find("oscillators");
+    if (found == saved.problem_parameters.end() || !ParseLength(found->second, &k)) {
+      return xtfc::cli::Fail("--model: its problem parameters: oscillators must be an integer "
+                             "from " + range);
+    }
+  }
+  return Dispatch<xtfc::cli::kMinOscillators>(k, argc, argv);
+}
