@@ -26,11 +26,14 @@ const xtfc::SolverOptions kDefaults;
 }  // namespace
 
 // The value model.
-DEFINE_int32(num_hidden, kDefaults.model.num_hidden, "Hidden neurons N of the ELM.");
+DEFINE_int32(num_hidden, kDefaults.model.num_hidden,
+             "Hidden neurons N of the ELM; 0: from the number of states (100 up to 2, 2000 "
+             "from 8).");
 DEFINE_string(activation, xtfc::ActivationToString(kDefaults.model.activation), "Activation: swish (z sigmoid(s z)) or tanh (tanh(s z)).");
 DEFINE_double(slope, kDefaults.model.slope, "Activation slope s.");
 DEFINE_double(weight_scale, kDefaults.model.weight_scale,
-              "Input weights ~ U(-a, a) / half width of the domain per state; this is a.");
+              "Input weights ~ U(-a, a) / half width of the domain per state; this is a. 0: "
+              "from the number of states (0.5 up to 3, 1/32 from 6).");
 DEFINE_double(bias_scale, kDefaults.model.bias_scale, "Biases ~ U(-b, b); this is b.");
 DEFINE_string(origin_constraint,
               xtfc::OriginConstraintToString(kDefaults.model.origin_constraint),
@@ -38,7 +41,8 @@ DEFINE_string(origin_constraint,
 DEFINE_uint64(seed, 1, "Seed of every random draw: weights, biases, collocation and "
                        "validation points.");
 // Collocation.
-DEFINE_int32(num_points, kDefaults.num_points, "Collocation points M.");
+DEFINE_int32(num_points, kDefaults.num_points,
+             "Collocation points M; 0: from the number of states (400 up to 2, 10 N above).");
 DEFINE_string(sampling, xtfc::SamplingToString(kDefaults.sampling), "Collocation points: uniform, sobol, halton or grid.");
 // Step 1.
 DEFINE_string(warm_start, xtfc::WarmStartToString(kDefaults.warm_start), "ELM warm start target: none, quadratic (x^T Q x) or lqr "
@@ -443,7 +447,8 @@ std::string SummaryJson(const RunRecord& r) {
       {"whitened", s.whitened},
       {"whitening_floor", NumberOrNull(s.whitened, s.whitening_floor)},
       {"num_points", s.num_points},
-      {"num_hidden", s.num_hidden}};
+      {"num_hidden", s.num_hidden},
+      {"weight_scale", r.options.model.weight_scale}};
   j["validation"] = {
       {"points", v.points},
       {"max_abs_residual", v.max_abs_residual},
@@ -1004,7 +1009,7 @@ bool CheckMemory(int num_points, int num_hidden, double point_share, std::string
   return true;
 }
 
-bool OptionsFromFlags(SolverOptions* options, std::string* error) {
+bool OptionsFromFlags(int num_states, SolverOptions* options, std::string* error) {
   ValueModelOptions& model = options->model;
   model.num_hidden = FLAGS_num_hidden;
   if (!StringToActivation(FLAGS_activation, &model.activation)) {
@@ -1130,6 +1135,9 @@ bool OptionsFromFlags(SolverOptions* options, std::string* error) {
   c.max_lm_diagonal = FLAGS_max_lm_diagonal;
   c.minimizer_progress_to_stdout = FLAGS_progress || VLOG_IS_ON(1);
   if (c.minimizer_progress_to_stdout) c.logging_type = ceres::PER_MINIMIZER_ITERATION;
+  // The sizes and scale resolved here, so that the banner, the memory check and the outputs
+  // show what runs.
+  *options = options->ForDimension(num_states);
   std::string reason;
   if (!options->IsValid(&reason)) {
     // IsValid names the option, which is also the flag's name.

@@ -74,12 +74,25 @@ bool CheckTolerance(const char* name, double value, std::string* error) {
 
 }  // namespace
 
+int DefaultNumPoints(int num_states) {
+  return num_states <= 2 ? 400 : 10 * DefaultNumHidden(num_states);
+}
+
+SolverOptions SolverOptions::ForDimension(int num_states) const {
+  SolverOptions options = *this;
+  if (options.model.num_hidden == 0) options.model.num_hidden = DefaultNumHidden(num_states);
+  if (options.model.weight_scale == 0) options.model.weight_scale = DefaultWeightScale(num_states);
+  if (options.num_points == 0) options.num_points = DefaultNumPoints(num_states);
+  return options;
+}
+
 bool SolverOptions::IsValid(std::string* error) const {
   if (!model.IsValid(error)) return false;
   if (!region.IsValid(error)) return false;
   if (!rollouts.IsValid(error)) return false;
-  if (num_points <= 0) {
-    *error = "num_points must be positive, got " + std::to_string(num_points);
+  if (num_points < 0) {
+    *error = "num_points must be positive (or 0: from the dimension), got " +
+             std::to_string(num_points);
     return false;
   }
   if (policy_iterations < 0) {

@@ -1,5 +1,6 @@
 #include "xtfc/value_model.h"
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <sstream>
@@ -8,12 +9,13 @@ namespace xtfc {
 
 bool ValueModelOptions::IsValid(std::string* error) const {
   std::ostringstream out;
-  if (num_hidden <= 0) {
-    out << "num_hidden must be positive, got " << num_hidden;
+  if (num_hidden < 0) {
+    out << "num_hidden must be positive (or 0: from the dimension), got " << num_hidden;
   } else if (!(std::isfinite(slope) && slope > 0)) {
     out << "slope must be positive and finite, got " << slope;
-  } else if (!(std::isfinite(weight_scale) && weight_scale > 0)) {
-    out << "weight_scale must be positive and finite, got " << weight_scale;
+  } else if (!(std::isfinite(weight_scale) && weight_scale >= 0)) {
+    out << "weight_scale must be positive and finite (or 0: from the dimension), got "
+        << weight_scale;
   } else if (!(std::isfinite(bias_scale) && bias_scale >= 0)) {
     out << "bias_scale must be non-negative and finite, got " << bias_scale;
   } else {
@@ -23,9 +25,25 @@ bool ValueModelOptions::IsValid(std::string* error) const {
   return false;
 }
 
-ValueModel::ValueModel(const ValueModelOptions& options, const Eigen::VectorXd& input_scale)
-    : options_(options) {
+int DefaultNumHidden(int num_states) {
+  CHECK_GT(num_states, 0);
+  constexpr int kByDimension[] = {100, 100, 100, 200, 400, 600, 1000, 1500};
+  return num_states < 8 ? kByDimension[num_states] : 2000;
+}
+
+double DefaultWeightScale(int num_states) {
+  CHECK_GT(num_states, 0);
+  constexpr double kByDimension[] = {0.5, 0.5, 0.5, 0.5, 0.125, 0.0625};
+  return num_states < 6 ? kByDimension[num_states] : 0.03125;
+}
+
+ValueModel::ValueModel(const ValueModelOptions& given, const Eigen::VectorXd& input_scale)
+    : options_(given) {
   const int n = static_cast<int>(input_scale.size());
+  CHECK_GT(n, 0);
+  if (options_.num_hidden == 0) options_.num_hidden = DefaultNumHidden(n);
+  if (options_.weight_scale == 0) options_.weight_scale = DefaultWeightScale(n);
+  const ValueModelOptions& options = options_;
   const int num_hidden = options.num_hidden;
   CHECK_GT(n, 0);
   CHECK_GT(num_hidden, 0);

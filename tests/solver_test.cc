@@ -277,7 +277,7 @@ TEST(Solve, OutcomeSaysHowTheSolveEnded) {
   ASSERT_TRUE(Solve(Nonlinear(), options, &model, &summary)) << summary.message;
   EXPECT_EQ(summary.outcome, SolveOutcome::kConverged) << summary.BriefReport();
 
-  options.num_points = 0;
+  options.num_points = -1;
   EXPECT_FALSE(Solve(Nonlinear(), options, &model, &summary));
   EXPECT_EQ(summary.outcome, SolveOutcome::kFailed);
   EXPECT_FALSE(summary.IsSolutionUsable());
@@ -363,7 +363,7 @@ TEST(Solve, RejectsBadOptionsAndProblems) {
   ValueModel model;
   SolverSummary summary;
   SolverOptions options = Machinery();
-  options.num_points = 0;
+  options.num_points = -1;
   EXPECT_FALSE(Solve(DoubleIntegrator(), options, &model, &summary));
   EXPECT_NE(summary.message.find("num_points"), std::string::npos) << summary.message;
   options = Machinery();

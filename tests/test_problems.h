@@ -74,6 +74,9 @@ template <typename Problem>
 ValueModel RandomModel(const Problem& problem, int num_hidden, uint64_t seed) {
   ValueModelOptions options;
   options.num_hidden = num_hidden;
+  // Features that vary over the box, whatever the dimension's default scale, for the
+  // derivative checks.
+  options.weight_scale = 0.5;
   // The Hessian constraint's features are O(|x|^3) at the origin, below the resolution of the
   // numerical Jacobians these models are checked with; value_model_test covers it.
   options.origin_constraint = OriginConstraint::kValueAndGradient;

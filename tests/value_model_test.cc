@@ -106,13 +106,43 @@ TEST(ValueModel, DrawScales) {
   EXPECT_GT(model.biases().cwiseAbs().maxCoeff(), 1.8);
 }
 
+// Neurons and scale left at 0 follow the dimension: the model records what it drew with, and
+// an explicit choice is kept.
+TEST(ValueModel, SizeAndScaleFollowTheDimension) {
+  for (int n : {1, 2, 3, 4, 5, 6, 8, 12}) {
+    ValueModelOptions options;
+    const ValueModel model(options, Eigen::VectorXd::Ones(n));
+    EXPECT_EQ(model.num_hidden(), DefaultNumHidden(n)) << n;
+    EXPECT_EQ(model.options().weight_scale, DefaultWeightScale(n)) << n;
+    EXPECT_LE(model.weights().cwiseAbs().maxCoeff(), DefaultWeightScale(n)) << n;
+    EXPECT_GT(model.weights().cwiseAbs().maxCoeff(), 0.9 * DefaultWeightScale(n)) << n;
+  }
+  // Non-increasing in n for the scale, non-decreasing for the sizes.
+  for (int n = 1; n < 12; ++n) {
+    EXPECT_GE(DefaultWeightScale(n), DefaultWeightScale(n + 1)) << n;
+    EXPECT_LE(DefaultNumHidden(n), DefaultNumHidden(n + 1)) << n;
+  }
+  EXPECT_EQ(DefaultNumHidden(2), 100);
+  EXPECT_EQ(DefaultWeightScale(2), 0.5);
+  ValueModelOptions options;
+  options.num_hidden = 7;
+  options.weight_scale = 2;
+  const ValueModel model(options, Eigen::VectorXd::Ones(6));
+  EXPECT_EQ(model.num_hidden(), 7);
+  EXPECT_EQ(model.options().weight_scale, 2);
+}
+
 TEST(ValueModel, OptionsValidation) {
   ValueModelOptions options;
   std::string error;
   EXPECT_TRUE(options.IsValid(&error));
-  options.num_hidden = 0;
+  options.num_hidden = -1;
   EXPECT_FALSE(options.IsValid(&error));
   EXPECT_NE(error.find("num_hidden"), std::string::npos);
+  options = ValueModelOptions();
+  options.weight_scale = -0.5;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("weight_scale"), std::string::npos);
   options = ValueModelOptions();
   options.slope = std::nan("");
   EXPECT_FALSE(options.IsValid(&error));

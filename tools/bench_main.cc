@@ -102,7 +102,9 @@ Measurement Measure() {
   Measurement m;
   Problem problem;
   SolverOptions options;
-  if (!BuildProblem(&problem, &m.error) || !OptionsFromFlags(&options, &m.error)) return m;
+  if (!BuildProblem(&problem, &m.error) || !OptionsFromFlags(Problem::kNumStates, &options, &m.error)) {
+    return m;
+  }
   ValueModel model;
   SolverSummary summary;
   if (!Solve(problem, options, &model, &summary)) {
@@ -241,6 +243,8 @@ int BenchMain(const std::vector<int>& sizes_hidden, const std::vector<int>& size
     return Fail("--problem: unknown value '" + FLAGS_problem + "' (choices: " + choices + ")");
   }
   if (FLAGS_repetitions < 1) return Fail("--repetitions: must be at least 1");
+  int num_states = 0;
+  VisitProblem(FLAGS_problem, [&](auto problem) { num_states = decltype(problem)::kNumStates; });
   const std::vector<std::string> settings = Split(FLAGS_settings, ';');
   // Check every setting up front and resolve it to options for the CSV's columns; FlagSaver
   // restores the flags afterwards.
@@ -250,7 +254,7 @@ int BenchMain(const std::vector<int>& sizes_hidden, const std::vector<int>& size
     std::string error;
     SolverOptions options;
     if (!ApplySetting(setting, &error)) return Fail(error);
-    if (!OptionsFromFlags(&options, &error)) return Fail("--settings '" + Trim(setting) + "': " + error);
+    if (!OptionsFromFlags(num_states, &options, &error)) return Fail("--settings '" + Trim(setting) + "': " + error);
     resolved.push_back(options);
   }
   std::ostringstream csv;

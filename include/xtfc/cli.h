@@ -186,8 +186,9 @@ struct RunRecord {
   VerificationReport verification;
 };
 
-// Flags to options; false with "--flag: reason".
-bool OptionsFromFlags(SolverOptions* options, std::string* error);
+// Flags to options for a problem of num_states states (sizes and scale left at 0 resolved by
+// SolverOptions::ForDimension); false with "--flag: reason".
+bool OptionsFromFlags(int num_states, SolverOptions* options, std::string* error);
 bool SimulationFromFlags(SimulationOptions* options, std::string* error);
 // --verify_* flags; starts gets --verify_starts points spread over the domain (corners first),
 // none when it is 0.
@@ -218,7 +219,7 @@ int Run(const std::string& name, const Problem& problem,
   record.domain_upper = problem.domain.upper;
   std::string error;
   if (!ValidateProblem(problem, &error)) return Fail(error);
-  if (!OptionsFromFlags(&record.options, &error)) return Fail(error);
+  if (!OptionsFromFlags(Problem::kNumStates, &record.options, &error)) return Fail(error);
   if (!SimulationFromFlags(&record.simulation, &error)) return Fail(error);
   if (!StartsFromFlags(record.domain_lower, record.domain_upper, &record.starts, &error)) {
     return Fail(error);

@@ -57,6 +57,11 @@ enum class WarmStart {
 bool StringToWarmStart(std::string value, WarmStart* warm_start);
 const char* WarmStartToString(WarmStart warm_start);
 
+// The collocation points a problem of num_states states gets where SolverOptions leaves
+// num_points at 0: 400 up to two states, ten per neuron above (README, "Defaults that follow the
+// dimension").
+int DefaultNumPoints(int num_states);
+
 struct SolverOptions {
   // Sets options.ceres to xtfc's defaults (see solver_options.cc for why each differs from
   // Ceres' own).
@@ -64,8 +69,9 @@ struct SolverOptions {
 
   ValueModelOptions model;
 
-  // Collocation points M and their distribution; sampling_seed seeds the random ones.
-  int num_points = 400;
+  // Collocation points M and their distribution; sampling_seed seeds the random ones. 0:
+  // DefaultNumPoints(n).
+  int num_points = 0;
   Sampling sampling = Sampling::kHalton;
   uint64_t sampling_seed = 2;
 
@@ -125,6 +131,9 @@ struct SolverOptions {
   RolloutOptions rollouts;
 
   bool IsValid(std::string* error) const;
+  // These options with each size or scale left at 0 replaced by the n-state default
+  // (DefaultNumHidden, DefaultNumPoints, DefaultWeightScale). Solve and SolveOnPoints call it.
+  SolverOptions ForDimension(int num_states) const;
 };
 
 struct IterationRecord {
@@ -419,12 +428,13 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
 // solve's; total_seconds accumulates. On failure returns false with summary->message set;
 // *model is then unspecified.
 template <typename Problem>
-bool SolveOnPoints(const Problem& problem, const SolverOptions& options, const PointMatrix& points,
+bool SolveOnPoints(const Problem& problem, const SolverOptions& given, const PointMatrix& points,
                    const Eigen::VectorXd& lower, const Eigen::VectorXd& upper, ValueModel* model,
                    SolverSummary* summary, const ValueModel* initial = nullptr,
                    const RolloutCosts* data = nullptr) {
   constexpr int n = Problem::kNumStates;
   constexpr int m = Problem::kNumControls;
+  const SolverOptions options = given.ForDimension(n);
   const internal::Stopwatch total;
   {
     SolverSummary fresh;
@@ -534,9 +544,10 @@ bool SolveOnPoints(const Problem& problem, const SolverOptions& options, const P
 // options.region.rounds solves. On failure returns false with summary->message set; *model is
 // then unspecified.
 template <typename Problem>
-bool Solve(const Problem& problem, const SolverOptions& options, ValueModel* model,
+bool Solve(const Problem& problem, const SolverOptions& given, ValueModel* model,
            SolverSummary* summary) {
   constexpr int n = Problem::kNumStates;
+  const SolverOptions options = given.ForDimension(n);
   *summary = SolverSummary();
   const internal::Stopwatch total;
   if (!options.IsValid(&summary->message)) return false;

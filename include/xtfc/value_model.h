@@ -48,17 +48,26 @@ enum class OriginConstraint {
 bool StringToOriginConstraint(std::string value, OriginConstraint* constraint);
 const char* OriginConstraintToString(OriginConstraint constraint);
 
+// The neurons and the weight scale a problem of num_states states gets where ValueModelOptions
+// leaves them at 0 (README, "Defaults that follow the dimension"): the number of features a
+// smooth value needs grows with n, and the scale falls with it, so that the features vary
+// slowly enough for the collocation points, sparse in many dimensions, to pin them down.
+int DefaultNumHidden(int num_states);
+double DefaultWeightScale(int num_states);
+
 struct ValueModelOptions {
-  // Hidden neurons N. More neurons lower the attainable residual until the feature matrix
-  // becomes numerically rank deficient; the LM cost grows as N^2 per point (README, Results).
-  int num_hidden = 100;
+  // Hidden neurons N; 0: DefaultNumHidden(n). More neurons lower the attainable residual until
+  // the feature matrix becomes numerically rank deficient; the LM cost grows as N^2 per point
+  // (README, Results).
+  int num_hidden = 0;
   Activation activation = Activation::kSwish;
   // The s in sigma(z) = z * sigmoid(s z) (or tanh(s z)).
   double slope = 1.0;
-  // w_ji ~ U(-weight_scale, weight_scale) / half_width_i; b_j ~ U(-bias_scale, bias_scale).
-  // Smooth value functions (near-quadratic ones above all) want small weights: 0.5 beat 0.25
-  // and 1 on the paper's problems; biases spread over [-2, 2] make the features less alike.
-  double weight_scale = 0.5;
+  // w_ji ~ U(-weight_scale, weight_scale) / half_width_i; b_j ~ U(-bias_scale, bias_scale);
+  // 0: DefaultWeightScale(n). Smooth value functions (near-quadratic ones above all) want small
+  // weights: 0.5 beat 0.25 and 1 on the paper's problems; biases spread over [-2, 2] make the
+  // features less alike.
+  double weight_scale = 0;
   double bias_scale = 2.0;
   // The Hessian at 0 pinned to the LQR value: better or equal verified accuracy on every limited
   // or non-quadratic case measured (README, "Accuracy without a closed form").
@@ -73,6 +82,7 @@ class ValueModel {
  public:
   ValueModel() = default;
   // Draws w and b from options.seed. input_scale holds the n positive half widths of the domain.
+  // A num_hidden or weight_scale of 0 takes DefaultNumHidden(n) or DefaultWeightScale(n).
   ValueModel(const ValueModelOptions& options, const Eigen::VectorXd& input_scale);
   // Rebuilds a model from its parts (a saved model). weights is N x n, row j = w_j (already
   // divided by the input scale).

@@ -47,7 +47,7 @@ run(${driver} --model=${WORK_DIR}/run/model.json --verify_starts=4
     --output_dir=${WORK_DIR}/verified)
 expect_file(${WORK_DIR}/verified/verification.csv)
 expect_file(${WORK_DIR}/verified/verification.json)
-run_fails(1 "unknown command line flag 'mass'" ${driver} --mass=2)
+run_fails(1 "error: --mass: unknown flag" ${driver} --mass=2)
 run_fails(1 "--model: give --points or --verify_starts" ${driver}
           --model=${WORK_DIR}/run/model.json)
 file(READ ${WORK_DIR}/run/model.json saved)
