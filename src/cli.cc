@@ -27,8 +27,8 @@ const xtfc::SolverOptions kDefaults;
 
 // The value model.
 DEFINE_int32(num_hidden, kDefaults.model.num_hidden,
-             "Hidden neurons N of the ELM; 0: from the number of states (100 up to 2, 2000 "
-             "from 8).");
+             "Hidden neurons N of the ELM; 0: from the number of states (100 up to 2, 1000 "
+             "from 6).");
 DEFINE_string(activation, xtfc::ActivationToString(kDefaults.model.activation), "Activation: swish (z sigmoid(s z)) or tanh (tanh(s z)).");
 DEFINE_double(slope, kDefaults.model.slope, "Activation slope s.");
 DEFINE_double(weight_scale, kDefaults.model.weight_scale,

@@ -27,8 +27,11 @@ bool ValueModelOptions::IsValid(std::string* error) const {
 
 int DefaultNumHidden(int num_states) {
   CHECK_GT(num_states, 0);
-  constexpr int kByDimension[] = {100, 100, 100, 200, 400, 600, 1000, 1500};
-  return num_states < 8 ? kByDimension[num_states] : 2000;
+  // Capped at six states' 1000: the dense algebra grows as M N^2 = 10 N^3 and each solve
+  // repeats it for the training region and the rollout fits, so larger defaults stop being
+  // interactive (README, "Defaults that follow the dimension").
+  constexpr int kByDimension[] = {100, 100, 100, 200, 400, 600};
+  return num_states < 6 ? kByDimension[num_states] : 1000;
 }
 
 double DefaultWeightScale(int num_states) {

@@ -187,7 +187,8 @@ Trajectory SimulateOnMesh(const Problem& problem, const Control& controller, con
 // The learned policy as a Controller.
 template <typename Problem>
 Controller LearnedController(const Policy<Problem>& policy) {
-  return [policy](const double* x, double* u) { policy.Control(x, u); };
+  // One pass over the neurons (Evaluate), the same u as Control() to rounding.
+  return [policy](const double* x, double* u) { policy.Evaluate(x, u); };
 }
 
 // u = -K x of the linearisation's LQR, limited like the problem's controls: clipped to the box

@@ -116,7 +116,7 @@ TrajectoryTube SampleTrajectoryTube(const Problem& problem, const ValueModel& mo
   const std::vector<double> mesh = internal::GeometricMesh(horizon, 400, 10);
   const PointMatrix starts = BoundaryPoints(lower, upper, internal::TubeStarts(options, n), seed);
   const Policy<Problem> policy(problem, model);
-  auto control = [&policy](const double* x, double* u) { policy.Control(x, u); };
+  auto control = [&policy](const double* x, double* u) { policy.Evaluate(x, u); };
   // Divergence is judged against the starts' box, being outside against the region's.
   const Eigen::VectorXd centre = 0.5 * (lower + upper);
   const Eigen::VectorXd half = 0.5 * (upper - lower);

@@ -186,7 +186,7 @@ StartVerification VerifyStart(const Problem& problem, const Policy<Problem>& pol
   TrajectoryOptimum opt = OptimizeTrajectory(problem, x0, options.optimizer);
   out.optimizer_success = opt.success;
   out.optimizer_message = opt.message;
-  const auto learned = [&policy](const double* x, double* u) { policy.Control(x, u); };
+  const auto learned = [&policy](const double* x, double* u) { policy.Evaluate(x, u); };
   const LimitedLqr<n, m> lqr_law{lqr.k, GetControlLimits(problem)};
   // A closed loop that strays beyond 1e3 times the start's scale has diverged.
   double bound = 1;
