@@ -1,6 +1,7 @@
 #include "xtfc/sampling.h"
 
 #include <set>
+#include <vector>
 
 #include "gtest/gtest.h"
 
@@ -60,6 +61,53 @@ TEST(Sampling, ValidationPoints) {
   EXPECT_EQ(cloud.rows(), 20000);
   // Its own stream: not the training draw with the same seed.
   EXPECT_NE(cloud.topRows(10), SamplePoints(Sampling::kUniform, kLower, kUpper, 10, 5));
+}
+
+// All 2^n corners first (x1 fastest) where they fit in count; in a box with more corners than
+// that, half of count as distinct drawn corners, every coordinate at both bounds, then points
+// strictly inside (SpreadPoints) or on a face (BoundaryPoints).
+TEST(Sampling, SpreadAndBoundaryPointsReachCornersInAnyDimension) {
+  const PointMatrix small = SpreadPoints(kLower, kUpper, 44, 3);
+  for (int i = 0; i < 8; ++i) {
+    for (int c = 0; c < 3; ++c) EXPECT_EQ(small(i, c), ((i >> c) & 1) ? kUpper[c] : kLower[c]);
+  }
+  for (int i = 8; i < 44; ++i) {
+    for (int c = 0; c < 3; ++c) {
+      EXPECT_GT(small(i, c), kLower[c]);
+      EXPECT_LT(small(i, c), kUpper[c]);
+    }
+  }
+  for (int n : {6, 10, 40}) {
+    const Eigen::VectorXd lower = -Eigen::VectorXd::Ones(n), upper = 2 * Eigen::VectorXd::Ones(n);
+    const PointMatrix spread = SpreadPoints(lower, upper, 44, 5);
+    std::set<std::vector<double>> corners;
+    Eigen::VectorXi at_upper = Eigen::VectorXi::Zero(n);
+    for (int i = 0; i < 22; ++i) {
+      std::vector<double> row(n);
+      for (int c = 0; c < n; ++c) {
+        row[c] = spread(i, c);
+        EXPECT_TRUE(row[c] == lower[c] || row[c] == upper[c]) << n << " " << i;
+        at_upper[c] += row[c] == upper[c];
+      }
+      corners.insert(row);
+    }
+    EXPECT_EQ(corners.size(), 22u) << n;
+    EXPECT_GT(at_upper.minCoeff(), 0) << n;
+    EXPECT_LT(at_upper.maxCoeff(), 22) << n;
+    for (int i = 22; i < 44; ++i) {
+      EXPECT_GT((spread.row(i).transpose() - lower).minCoeff(), 0) << n << " " << i;
+      EXPECT_GT((upper - spread.row(i).transpose()).minCoeff(), 0) << n << " " << i;
+    }
+    EXPECT_EQ(SpreadPoints(lower, upper, 44, 5), spread) << n;
+    EXPECT_NE(SpreadPoints(lower, upper, 44, 6), spread) << n;
+    const PointMatrix boundary = BoundaryPoints(lower, upper, 44, 5);
+    EXPECT_EQ(boundary.topRows(22), spread.topRows(22)) << n;
+    for (int i = 22; i < 44; ++i) {
+      const int on_face = ((boundary.row(i).transpose() - lower).array() == 0).count() +
+                          ((upper - boundary.row(i).transpose()).array() == 0).count();
+      EXPECT_EQ(on_face, 1) << n << " " << i;
+    }
+  }
 }
 
 TEST(Sampling, Strings) {

@@ -138,5 +138,17 @@ TEST(SublevelSet, LeastValueOnTheBoundary) {
   EXPECT_EQ(report.not_decreasing, 0);
 }
 
+// Every corner and 16 starts per state up to six states; above, 64 in place of 2^n, so the
+// boundary runs grow with n; a given count is kept.
+TEST(TrainingRegion, BoundaryStartsGrowLinearlyAboveSixStates) {
+  TrainingRegionOptions options;
+  EXPECT_EQ(internal::TubeStarts(options, 2), 4 + 32);
+  EXPECT_EQ(internal::TubeStarts(options, 6), 64 + 96);
+  EXPECT_EQ(internal::TubeStarts(options, 7), 64 + 112);
+  EXPECT_EQ(internal::TubeStarts(options, 12), 64 + 192);
+  options.starts = 9;
+  EXPECT_EQ(internal::TubeStarts(options, 12), 9);
+}
+
 }  // namespace
 }  // namespace xtfc
