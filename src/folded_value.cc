@@ -66,8 +66,10 @@ double FoldedValue::Evaluate(const double* x, double* vx) const {
 
 void FoldedValue::EvaluateBatch(const Eigen::Ref<const Eigen::MatrixXd>& states,
                                 Eigen::VectorXd* values, Eigen::MatrixXd* gradients) const {
-  // Columns per pass: the N x columns activations stay within a few MB.
-  constexpr int kColumns = 256;
+  // Columns per pass: few enough that the N x columns pre-activations, sigma and sigma' stay in
+  // cache between the passes the activation makes over them (the batch is bound by memory, not
+  // by the products, at 256 columns).
+  constexpr int kColumns = 16;
   const int n = num_states();
   const int count = static_cast<int>(states.cols());
   values->resize(count);
