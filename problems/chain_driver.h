@@ -49,8 +49,9 @@ int ChainMain(int argc, char** argv) {
     }
     const auto positive = [error](const char* name, double value, bool zero_allowed) {
       if (std::isfinite(value) && (value > 0 || (zero_allowed && value == 0))) return true;
-      *error = std::string("--") + name + ": must be " + (zero_allowed ? "non-negative" : "positive") +
-               " and finite, got " + std::to_string(value);
+      *error = std::string("--") + name + ": must be " +
+               (zero_allowed ? "non-negative" : "positive") + " and finite, got " +
+               std::to_string(value);
       return false;
     };
     if (!positive("stiffness", FLAGS_stiffness, false) ||

@@ -433,7 +433,8 @@ TEST_F(DriverTest, ChainLengthIsAFlag) {
   for (const char* args : {"--oscillators=7", "--oscillators=1", "--oscillators=3x",
                            "--oscillators=", "--hardening=-1", "--dissipation=0",
                            "--stiffness=inf", "--quartic=1"}) {
-    const Result r = Run(XTFC_CHAIN, std::string(args) + " --output_dir=" + (dir_ / "bad").string());
+    const Result r =
+        Run(XTFC_CHAIN, std::string(args) + " --output_dir=" + (dir_ / "bad").string());
     EXPECT_EQ(r.code, 1) << args << ": " << r.err;
     EXPECT_NE(r.err.find("error: "), std::string::npos) << args << ": " << r.err;
     EXPECT_FALSE(fs::exists(dir_ / "bad")) << args;

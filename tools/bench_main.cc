@@ -102,7 +102,8 @@ Measurement Measure() {
   Measurement m;
   Problem problem;
   SolverOptions options;
-  if (!BuildProblem(&problem, &m.error) || !OptionsFromFlags(Problem::kNumStates, &options, &m.error)) {
+  if (!BuildProblem(&problem, &m.error) ||
+      !OptionsFromFlags(Problem::kNumStates, &options, &m.error)) {
     return m;
   }
   ValueModel model;
@@ -254,7 +255,9 @@ int BenchMain(const std::vector<int>& sizes_hidden, const std::vector<int>& size
     std::string error;
     SolverOptions options;
     if (!ApplySetting(setting, &error)) return Fail(error);
-    if (!OptionsFromFlags(num_states, &options, &error)) return Fail("--settings '" + Trim(setting) + "': " + error);
+    if (!OptionsFromFlags(num_states, &options, &error)) {
+      return Fail("--settings '" + Trim(setting) + "': " + error);
+    }
     resolved.push_back(options);
   }
   std::ostringstream csv;
