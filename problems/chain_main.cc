@@ -21,28 +21,6 @@ DEFINE_double(dissipation, 0.5, "Damping c on every coordinate.");
 
 namespace {
 
-// The value of --name on the command line (its last occurrence), or "" without one.
-std::string FindFlag(int argc, char** argv, const std::string& name) {
-  std::string value;
-  for (int i = 1; i < argc; ++i) {
-    std::string arg = argv[i];
-    if (arg == "--") break;
-    if (arg.rfind("--", 0) == 0) {
-      arg = arg.substr(2);
-    } else if (arg.rfind("-", 0) == 0) {
-      arg = arg.substr(1);
-    } else {
-      continue;
-    }
-    if (arg == name && i + 1 < argc) {
-      value = argv[++i];
-    } else if (arg.rfind(name + "=", 0) == 0) {
-      value = arg.substr(name.size() + 1);
-    }
-  }
-  return value;
-}
-
 bool ParseLength(const std::string& text, int* k) {
   if (text.empty()) return false;
   char* end = nullptr;
@@ -71,13 +49,13 @@ int main(int argc, char** argv) {
   const std::string range = std::to_string(xtfc::cli::kMinOscillators) + " to " +
                             std::to_string(xtfc::cli::kMaxOscillators);
   int k = FLAGS_oscillators;
-  const std::string given = FindFlag(argc, argv, "oscillators");
+  const std::string given = xtfc::cli::FlagOnCommandLine(argc, argv, "oscillators");
   if (!given.empty() && !ParseLength(given, &k)) {
     return xtfc::cli::Fail("--oscillators: must be an integer from " + range + ", got '" + given +
                            "'");
   }
   // A saved model fixes the length; an unreadable file is left to the driver to report.
-  const std::string model = FindFlag(argc, argv, "model");
+  const std::string model = xtfc::cli::FlagOnCommandLine(argc, argv, "model");
   xtfc::SavedModel saved;
   std::string error;
   if (!model.empty() && xtfc::LoadModel(model, &saved, &error) && saved.problem == "chain") {

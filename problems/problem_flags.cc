@@ -138,10 +138,9 @@ void SetDriverDefaults(const std::string& problem) {
   } else if (problem == "attitude") {
     // The detumbling problem's time scale: the rates decay in ~20 s, the attitude follows.
     SetDefault("horizon", "200");
-    // At 500 x 5000 and scale 0.5 the verified closed loop stayed within 1e-3 of the optimum and
-    // below LQR from every start, which 300 x 3000 and 400 x 4000 did not; the six-state
-    // default scale (1/32) gave the same V but a closed loop 1.05e-3 off at its worst start
-    // (README, "Attitude: six states").
+    // The size and scale whose verified closed loop stayed near the optimum and below LQR from
+    // every start, which smaller sizes and the six-state default scale did not (README,
+    // "Attitude: six states").
     SetDefault("num_hidden", "500");
     SetDefault("num_points", "5000");
     SetDefault("weight_scale", "0.5");

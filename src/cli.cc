@@ -861,6 +861,27 @@ void CheckFlagsParse(int argc, char** argv) {
 
 }  // namespace
 
+std::string FlagOnCommandLine(int argc, char** argv, const std::string& name) {
+  std::string value;
+  for (int i = 1; i < argc; ++i) {
+    std::string arg = argv[i];
+    if (arg == "--") break;
+    if (arg.rfind("--", 0) == 0) {
+      arg = arg.substr(2);
+    } else if (arg.rfind("-", 0) == 0) {
+      arg = arg.substr(1);
+    } else {
+      continue;
+    }
+    if (arg == name && i + 1 < argc) {
+      value = argv[++i];
+    } else if (arg.rfind(name + "=", 0) == 0) {
+      value = arg.substr(name.size() + 1);
+    }
+  }
+  return value;
+}
+
 void Init(const char* usage, int* argc, char*** argv) {
   gflags::SetUsageMessage(usage);
   CheckFlagsParse(*argc, *argv);

@@ -67,8 +67,8 @@ double FoldedValue::Evaluate(const double* x, double* vx) const {
 void FoldedValue::EvaluateBatch(const Eigen::Ref<const Eigen::MatrixXd>& states,
                                 Eigen::VectorXd* values, Eigen::MatrixXd* gradients) const {
   // Columns per pass: few enough that the N x columns pre-activations, sigma and sigma' stay in
-  // cache between the passes the activation makes over them (the batch is bound by memory, not
-  // by the products, at 256 columns).
+  // cache between the passes the activation makes over them; with hundreds of columns the batch
+  // is bound by memory, not by the products.
   constexpr int kColumns = 16;
   const int n = num_states();
   const int count = static_cast<int>(states.cols());

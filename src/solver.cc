@@ -80,8 +80,7 @@ int DefaultNumPoints(int num_states) {
 
 SolverOptions SolverOptions::ForDimension(int num_states) const {
   SolverOptions options = *this;
-  if (options.model.num_hidden == 0) options.model.num_hidden = DefaultNumHidden(num_states);
-  if (options.model.weight_scale == 0) options.model.weight_scale = DefaultWeightScale(num_states);
+  options.model = model.ForDimension(num_states);
   if (options.num_points == 0) options.num_points = DefaultNumPoints(num_states);
   return options;
 }

@@ -1,6 +1,5 @@
 #include "xtfc/value_model.h"
 
-#include <algorithm>
 #include <cmath>
 #include <random>
 #include <sstream>
@@ -40,12 +39,16 @@ double DefaultWeightScale(int num_states) {
   return num_states < 6 ? kByDimension[num_states] : 0.03125;
 }
 
+ValueModelOptions ValueModelOptions::ForDimension(int num_states) const {
+  ValueModelOptions options = *this;
+  if (options.num_hidden == 0) options.num_hidden = DefaultNumHidden(num_states);
+  if (options.weight_scale == 0) options.weight_scale = DefaultWeightScale(num_states);
+  return options;
+}
+
 ValueModel::ValueModel(const ValueModelOptions& given, const Eigen::VectorXd& input_scale)
-    : options_(given) {
+    : options_(given.ForDimension(static_cast<int>(input_scale.size()))) {
   const int n = static_cast<int>(input_scale.size());
-  CHECK_GT(n, 0);
-  if (options_.num_hidden == 0) options_.num_hidden = DefaultNumHidden(n);
-  if (options_.weight_scale == 0) options_.weight_scale = DefaultWeightScale(n);
   const ValueModelOptions& options = options_;
   const int num_hidden = options.num_hidden;
   CHECK_GT(n, 0);

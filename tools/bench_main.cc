@@ -349,12 +349,8 @@ int main(int argc, char** argv) {
     return 1;
   }
   // The chosen problem's driver defaults, before the command line can override them.
-  std::string problem = "detumbling";  // --problem's default
-  for (int i = 1; i < argc; ++i) {
-    const std::string arg = argv[i];
-    if (arg.rfind("--problem=", 0) == 0) problem = arg.substr(10);
-  }
-  xtfc::cli::SetDriverDefaults(problem);
+  const std::string problem = xtfc::cli::FlagOnCommandLine(argc, argv, "problem");
+  xtfc::cli::SetDriverDefaults(problem.empty() ? FLAGS_problem : problem);
   xtfc::cli::Init(
       "Compares solver settings on one xtfc problem at given sizes.\nUsage: xtfc_bench "
       "--problem=NAME --num_hidden=N1,N2 --num_points=M1,M2 --settings='a=b c=d; e=f'",

@@ -186,6 +186,11 @@ struct RunRecord {
   VerificationReport verification;
 };
 
+// The value of --name (or -name, or "--name value") on the command line, its last occurrence,
+// or "" without one: for a main that picks what to run from a flag before Main parses them
+// (xtfc_chain's length, xtfc_bench's problem).
+std::string FlagOnCommandLine(int argc, char** argv, const std::string& name);
+
 // Flags to options for a problem of num_states states (sizes and scale left at 0 resolved by
 // SolverOptions::ForDimension); false with "--flag: reason".
 bool OptionsFromFlags(int num_states, SolverOptions* options, std::string* error);

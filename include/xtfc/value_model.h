@@ -76,6 +76,8 @@ struct ValueModelOptions {
   uint64_t seed = 1;
 
   bool IsValid(std::string* error) const;
+  // These options with num_hidden and weight_scale left at 0 replaced by the n-state defaults.
+  ValueModelOptions ForDimension(int num_states) const;
 };
 
 class ValueModel {
