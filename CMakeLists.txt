@@ -28,6 +28,7 @@ add_library(xtfc
   src/folded_value.cc
   src/lqr.cc
   src/model_io.cc
+  src/parameters.cc
   src/problem.cc
   src/sampling.cc
   src/simulation.cc
@@ -82,7 +83,7 @@ install(FILES
 if(XTFC_BUILD_DRIVERS)
   # The paper's problems and their own flags, for their drivers and the tools that load their
   # models.
-  add_library(xtfc_driver STATIC problems/problem_flags.cc)
+  add_library(xtfc_driver STATIC problems/paper_cli.cc)
   target_include_directories(xtfc_driver PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(xtfc_driver PUBLIC xtfc::cli)
   foreach(driver double_integrator nonlinear pendulum detumbling attitude exact6)

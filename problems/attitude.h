@@ -45,6 +45,22 @@ struct Attitude {
   Box<6> domain;
   ControlLimits<3> control_limits;
 
+  void DeclareParameters(ParameterList* p) { DeclareRigidBodyParameters(this, p); }
+
+  // The solver settings xtfc_attitude starts from (flag, value); the command line overrides them.
+  std::vector<std::pair<std::string, std::string>> DriverDefaults() const {
+    return {
+        // The detumbling problem's time scale: the rates decay in ~20 s, the attitude follows.
+        {"horizon", "200"},
+        // The size and scale whose verified closed loop stayed near the optimum and below LQR
+        // from every start, which smaller sizes and the six-state default scale did not (README,
+        // "Attitude: six states").
+        {"num_hidden", "500"},
+        {"num_points", "5000"},
+        {"weight_scale", "0.5"},
+    };
+  }
+
   template <typename T>
   void Drift(const T* x, T* a) const {
     const T* s = x;

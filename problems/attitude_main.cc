@@ -5,7 +5,7 @@
 //                 [--u_max=0.05] [solver flags]
 
 #include "xtfc/cli.h"
-#include "problems/problem_flags.h"
+#include "problems/paper_cli.h"
 
 int main(int argc, char** argv) {
   return xtfc::cli::Main<xtfc::Attitude>(

@@ -17,8 +17,12 @@
 #ifndef XTFC_PROBLEMS_CHAIN_H_
 #define XTFC_PROBLEMS_CHAIN_H_
 
+#include <string>
+#include <utility>
+
 #include "Eigen/Core"
 #include "xtfc/control.h"
+#include "xtfc/parameters.h"
 #include "xtfc/problem.h"
 
 namespace xtfc {
@@ -38,6 +42,26 @@ struct Chain {
   Eigen::Matrix<double, 1, 1> control_weight = Eigen::Matrix<double, 1, 1>::Identity();
   Box<kNumStates> domain;  // [-1, 1]^(2K)
   ControlLimits<1> control_limits;
+
+  void DeclareParameters(ParameterList* p) {
+    // The length is the type's: recorded so that a saved model finds its instantiation, and
+    // accepted only at K (xtfc_chain's main picks the instantiation from it).
+    Parameter length;
+    length.name = "oscillators";
+    length.help = "Number of oscillators K (2K states).";
+    length.get = [] { return std::to_string(K); };
+    length.set = [](const std::string& text, std::string* reason) {
+      if (text == std::to_string(K)) return true;
+      *reason = "this chain has " + std::to_string(K) + " oscillators, got '" + text + "'";
+      return false;
+    };
+    p->Add(std::move(length));
+    p->Number("stiffness", &stiffness, "Spring stiffness kappa.", Positive());
+    p->Number("hardening", &hardening,
+              "Spring hardening beta (kappa (d^2/2 + beta d^4/4)); 0 makes the value quadratic.",
+              NonNegative());
+    p->Number("dissipation", &dissipation, "Damping c on every coordinate.", Positive());
+  }
 
   template <typename T>
   void Drift(const T* x, T* a) const {

@@ -13,13 +13,10 @@
 #include "problems/chain_driver.h"
 #include "xtfc/model_io.h"
 
-DEFINE_int32(oscillators, 3, "Number of oscillators K (2K states): 2 to 5.");
-DEFINE_double(stiffness, 1.0, "Spring stiffness kappa.");
-DEFINE_double(hardening, 1.0, "Spring hardening beta (kappa (d^2/2 + beta d^4/4)); 0 makes the "
-                              "value quadratic.");
-DEFINE_double(dissipation, 0.5, "Damping c on every coordinate.");
-
 namespace {
+
+// Without --oscillators (or a saved model's).
+constexpr int kDefaultOscillators = 3;
 
 bool ParseLength(const std::string& text, int* k) {
   if (text.empty()) return false;
@@ -48,7 +45,7 @@ int Dispatch(int k, int argc, char** argv) {
 int main(int argc, char** argv) {
   const std::string range = std::to_string(xtfc::cli::kMinOscillators) + " to " +
                             std::to_string(xtfc::cli::kMaxOscillators);
-  int k = FLAGS_oscillators;
+  int k = kDefaultOscillators;
   const std::string given = xtfc::cli::FlagOnCommandLine(argc, argv, "oscillators");
   if (!given.empty() && !ParseLength(given, &k)) {
     return xtfc::cli::Fail("--oscillators: must be an integer from " + range + ", got '" + given +

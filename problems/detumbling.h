@@ -15,10 +15,14 @@
 #define XTFC_PROBLEMS_DETUMBLING_H_
 
 #include <cmath>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "Eigen/Core"
 #include "Eigen/LU"
 #include "xtfc/control.h"
+#include "xtfc/parameters.h"
 #include "xtfc/problem.h"
 
 namespace xtfc {
@@ -41,6 +45,34 @@ inline Eigen::Matrix3d PaperInertia() {
   return (Eigen::Matrix3d() << 20, 1.2, 0.9, 1.2, 17, 1.4, 0.9, 1.4, 15).finished();
 }
 
+// The parameters the detumbling and attitude problems share: J, Q's diagonal and R's.
+template <typename Body>
+void DeclareRigidBodyParameters(Body* body, ParameterList* p) {
+  p->Numbers("inertia", &body->inertia,
+             "Inertia matrix J, 9 numbers row-major [kg m^2] (default: the paper's).",
+             AnyNumber(), CheckSymmetricPositiveDefinite, [body] { body->UpdateInverse(); });
+  p->Numbers("q_diag", &body->state_weight, "Diagonal of Q, n comma-separated values.",
+             Positive());
+  // R's diagonal, an alias: the saved model records the whole R (control_weight).
+  Parameter r;
+  r.name = "r_diag";
+  r.help = "Diagonal of R, 3 comma-separated values (default: ones; --control_weight sets a "
+           "full R).";
+  r.get = [] { return std::string(); };
+  r.set = [body](const std::string& text, std::string* reason) {
+    std::vector<double> values;
+    if (!ParseNumbers(text, 3, &values, reason)) return false;
+    for (double v : values) {
+      *reason = Positive()(v);
+      if (!reason->empty()) return false;
+    }
+    body->control_weight = Eigen::Vector3d(values[0], values[1], values[2]).asDiagonal();
+    return true;
+  };
+  r.excludes = "control_weight";
+  p->Add(std::move(r));
+}
+
 struct Detumbling {
   static constexpr int kNumStates = 3;
   static constexpr int kNumControls = 3;
@@ -56,6 +88,31 @@ struct Detumbling {
   Eigen::Matrix3d control_weight = Eigen::Matrix3d::Identity();
   Box<3> domain;
   ControlLimits<3> control_limits;
+
+  void DeclareParameters(ParameterList* p) { DeclareRigidBodyParameters(this, p); }
+
+  // The solver settings xtfc_detumbling starts from (flag, value); the command line overrides
+  // them.
+  std::vector<std::pair<std::string, std::string>> DriverDefaults() const {
+    return {
+        // Body rates decay with time constant ~J / k ~ 20 s: 200 s brings |x| from 1.7 below
+        // 1e-3.
+        {"horizon", "200"},
+        // Where V is not the LQR value (Q R not a multiple of I, or a torque limit) the fit is
+        // capacity-bound: against the verifier, 600 neurons at scale 2 with relative residual
+        // weights had 2-4x smaller V errors than 300 at 0.5, and fewer starts worse than LQR
+        // (README, "Accuracy where no closed form exists"). Where V is the LQR value the
+        // Hessian constraint holds it with beta = 0, at any size.
+        {"num_hidden", "600"},
+        {"num_points", "6000"},
+        {"weight_scale", "2"},
+        {"residual_weighting", "relative"},
+        // From the LQR start (exact here when Q R = k^2 I) the whitened Jacobian stays close to
+        // orthonormal, so CGNR needs few products and beats the normal equations at every size
+        // measured (README, "Spacecraft detumbling at the paper's size").
+        {"linear_solver", "cgnr"},
+    };
+  }
 
   template <typename T>
   void Drift(const T* x, T* a) const {

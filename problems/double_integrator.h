@@ -14,6 +14,7 @@
 
 #include "Eigen/Core"
 #include "xtfc/control.h"
+#include "xtfc/parameters.h"
 #include "xtfc/problem.h"
 
 namespace xtfc {
@@ -26,6 +27,10 @@ struct DoubleIntegrator {
   Eigen::Matrix<double, 1, 1> control_weight = Eigen::Matrix<double, 1, 1>::Constant(0.5);
   Box<2> domain;
   ControlLimits<1> control_limits;
+
+  void DeclareParameters(ParameterList* p) {
+    p->Number("state_weight", &state_weight, "q in r(x) = q x^T x (the paper: 1/2).", Positive());
+  }
 
   template <typename T>
   void Drift(const T* x, T* a) const {

@@ -3,7 +3,7 @@
 //   xtfc_double_integrator [--state_weight=0.5] [--control_weight=0.5] [solver flags]
 
 #include "xtfc/cli.h"
-#include "problems/problem_flags.h"
+#include "problems/paper_cli.h"
 
 int main(int argc, char** argv) {
   return xtfc::cli::Main<xtfc::DoubleIntegrator>(

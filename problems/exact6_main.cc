@@ -4,7 +4,7 @@
 //   xtfc_exact6 [--quartic=1] [--input_variation=0] [--family_seed=1] [solver flags]
 
 #include "xtfc/cli.h"
-#include "problems/problem_flags.h"
+#include "problems/paper_cli.h"
 
 int main(int argc, char** argv) {
   return xtfc::cli::Main<xtfc::ExactFamily6>(

@@ -16,8 +16,12 @@
 #include <cstdint>
 #include <random>
 
+#include <string>
+#include <utility>
+
 #include "Eigen/Core"
 #include "xtfc/control.h"
+#include "xtfc/parameters.h"
 #include "xtfc/problem.h"
 
 namespace xtfc {
@@ -30,11 +34,12 @@ struct ExactFamily6 {
   ExactFamily6() {
     domain.lower.setConstant(-1.0);
     domain.upper.setConstant(1.0);
-    Draw(1);
+    Draw(family_seed);
   }
 
   // P0, S and B0 from seed.
   void Draw(uint64_t seed) {
+    family_seed = seed;
     std::mt19937_64 engine(seed);
     std::normal_distribution<double> normal(0.0, 1.0);
     Eigen::Matrix<double, n, n> a;
@@ -45,6 +50,7 @@ struct ExactFamily6 {
     for (int i = 0; i < n * m; ++i) b0.data()[i] = normal(engine);
   }
 
+  uint64_t family_seed = 1;   // of P0, S and B0 (Draw)
   double quartic = 1.0;       // k: 0 makes V* quadratic
   double dissipation = 0.5;   // c
   double input_variation = 0.0;  // b in B(x) = B0 (1 + b x1^2)
@@ -53,6 +59,14 @@ struct ExactFamily6 {
   Eigen::Matrix<double, m, m> control_weight = Eigen::Matrix<double, m, m>::Identity();
   Box<n> domain;
   ControlLimits<m> control_limits;
+
+  void DeclareParameters(ParameterList* p) {
+    p->Number("quartic", &quartic, "k in V* = y + k y^2 / 4, y = x^T P0 x (0: quadratic V*).",
+              NonNegative());
+    p->Number("input_variation", &input_variation, "b in B(x) = B0 (1 + b x1^2) (0: constant B).",
+              NonNegative());
+    p->Seed("family_seed", &family_seed, "Seed of P0, S and B0.", [this] { Draw(family_seed); });
+  }
 
   template <typename T>
   void Drift(const T* x, T* a) const {

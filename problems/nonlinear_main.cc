@@ -4,7 +4,7 @@
 //   xtfc_nonlinear --u_max=0.5     # the paper's constrained case (clipped control)
 
 #include "xtfc/cli.h"
-#include "problems/problem_flags.h"
+#include "problems/paper_cli.h"
 
 int main(int argc, char** argv) {
   return xtfc::cli::Main<xtfc::Nonlinear>(

@@ -12,9 +12,13 @@
 #define XTFC_PROBLEMS_PENDULUM_H_
 
 #include <cmath>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "Eigen/Core"
 #include "xtfc/control.h"
+#include "xtfc/parameters.h"
 #include "xtfc/problem.h"
 
 namespace xtfc {
@@ -39,6 +43,40 @@ struct Pendulum {
   Eigen::Matrix<double, 1, 1> control_weight = Eigen::Matrix<double, 1, 1>::Identity();
   Box<2> domain;
   ControlLimits<1> control_limits;
+
+  void DeclareParameters(ParameterList* p) {
+    p->Number("mass", &mass, "Mass m [kg].", Positive());
+    p->Number("length", &length, "Distance d of the centre of mass from the hinge [m].",
+              Positive());
+    p->Number("inertia_com", &inertia, "Inertia I about the centre of mass [kg m^2].",
+              NonNegative());
+    p->Number("gravity", &gravity, "Gravity g [m/s^2].", Positive());
+    p->Numbers("q_diag", &state_weight, "Diagonal of Q, 2 comma-separated values.", Positive());
+  }
+
+  // The solver settings xtfc_pendulum starts from (flag, value); the command line overrides them.
+  std::vector<std::pair<std::string, std::string>> DriverDefaults() const {
+    return {
+        // The paper's figure: the value contour with Monte Carlo phase trajectories.
+        {"mc_trajectories", "200"},
+        // The smooth tanh limit: with the clipped one the Hamiltonian has kinks that random
+        // smooth features fit badly. The sizes and scales came out best in a sweep against the
+        // verifier (README, "Accuracy where no closed form exists").
+        {"control_limit", "tanh"},
+        {"num_hidden", "300"},
+        {"num_points", "3000"},
+        {"weight_scale", "1"},
+        {"bias_scale", "1"},
+        // Undamped policy-iteration steps from the LQR start land far from the answer here
+        // (most of the domain saturates, so the LQR value is a poor start); LM is safer.
+        {"policy_iterations", "0"},
+        // Under either limit the fit cannot reach zero and, unbounded, its weights grow until
+        // they cancel; lambda bounds them. Under the clip the kinks leave a larger residual, and
+        // the firmer bound gave the better verified V and closed loop (README).
+        {"regularization",
+         control_limits.type == ControlLimitType::kClip ? "1e-24" : "1e-28"},
+    };
+  }
 
   double a2() const { return mass * length * gravity / (inertia + mass * length * length); }
   double b2() const { return 1.0 / (inertia + mass * length * length); }

@@ -4,7 +4,7 @@
 //                 [--q_diag=1,1 --control_weight=1 --u_max=8] [solver flags]
 
 #include "xtfc/cli.h"
-#include "problems/problem_flags.h"
+#include "problems/paper_cli.h"
 
 int main(int argc, char** argv) {
   return xtfc::cli::Main<xtfc::Pendulum>(

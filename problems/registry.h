@@ -51,6 +51,16 @@ bool VisitProblem(const std::string& name, Visitor&& visit) {
   return VisitProblem(PaperProblems(), name, std::forward<Visitor>(visit));
 }
 
+// Calls visit(Problem()) for every problem.
+template <typename Visitor, typename... Problems>
+void ForEachProblem(ProblemList<Problems...>, Visitor&& visit) {
+  (visit(Problems()), ...);
+}
+template <typename Visitor>
+void ForEachProblem(Visitor&& visit) {
+  ForEachProblem(PaperProblems(), std::forward<Visitor>(visit));
+}
+
 template <typename... Problems>
 std::vector<std::string> ProblemNames(ProblemList<Problems...>) {
   return {ProblemName<Problems>()...};

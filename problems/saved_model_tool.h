@@ -14,7 +14,7 @@
 #include <string>
 
 #include "xtfc/cli.h"
-#include "problems/problem_flags.h"
+#include "problems/paper_cli.h"
 #include "problems/registry.h"
 
 namespace xtfc::cli {
@@ -32,8 +32,7 @@ int RunOnSavedModel(const std::string& path, Run&& run) {
   const bool known = VisitProblem(saved.problem, [&](auto problem) {
     using Problem = decltype(problem);
     const ProblemCli<Problem> cli = PaperCli<Problem>();
-    if (!ProblemFromSavedModel(saved, WithSharedParameters(cli.own_parameters), cli.tolerated,
-                               cli.build, &problem, &error)) {
+    if (!ProblemFromSavedModel(saved, cli.tolerate, cli.build, &problem, &error)) {
       code = Fail(error);
     } else {
       code = run(static_cast<const Problem&>(problem), saved);

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <deque>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -221,17 +222,14 @@ nlohmann::json VectorJson(const Eigen::VectorXd& v) {
   return out;
 }
 
-// The flags of this file (the solver's and the shared problem flags) and the problem's own
-// (parameters), not gflags', glog's or anything else the program links. gflags records the
-// __FILE__ of each definition, which for this file's flags is this __FILE__.
-std::vector<gflags::CommandLineFlagInfo> OwnFlags(const std::vector<std::string>& parameters) {
+// The flags of this file (the solver's and the shared problem flags), not the problem's
+// parameters, gflags', glog's or anything else the program links. gflags records the __FILE__ of
+// each definition, which for this file's flags is this __FILE__.
+std::vector<gflags::CommandLineFlagInfo> OwnFlags() {
   std::vector<gflags::CommandLineFlagInfo> flags, own;
   gflags::GetAllFlags(&flags);
   for (const auto& flag : flags) {
-    if (flag.filename == __FILE__ ||
-        std::find(parameters.begin(), parameters.end(), flag.name) != parameters.end()) {
-      own.push_back(flag);
-    }
+    if (flag.filename == __FILE__) own.push_back(flag);
   }
   return own;
 }
@@ -240,7 +238,7 @@ std::vector<gflags::CommandLineFlagInfo> OwnFlags(const std::vector<std::string>
 std::map<std::string, std::string> TrainingSettings() {
   const std::vector<std::string> shared = SharedProblemParameters();
   std::map<std::string, std::string> values;
-  for (const auto& flag : OwnFlags({})) {
+  for (const auto& flag : OwnFlags()) {
     if (std::find(shared.begin(), shared.end(), flag.name) == shared.end()) {
       values[flag.name] = flag.current_value;
     }
@@ -248,9 +246,10 @@ std::map<std::string, std::string> TrainingSettings() {
   return values;
 }
 
-nlohmann::json Settings(const std::vector<std::string>& parameters) {
+// The solver and shared problem flags as run (the problem itself: problem_parameters).
+nlohmann::json Settings() {
   nlohmann::json settings = nlohmann::json::object();
-  for (const auto& flag : OwnFlags(parameters)) {
+  for (const auto& flag : OwnFlags()) {
     if (flag.type == "bool") {
       settings[flag.name] = flag.current_value == "true";
     } else if (flag.type == "string") {
@@ -414,7 +413,8 @@ std::string SummaryJson(const RunRecord& r) {
   j["problem"] = r.problem;
   j["num_states"] = r.num_states;
   j["num_controls"] = r.num_controls;
-  j["settings"] = Settings(r.parameters);
+  j["settings"] = Settings();
+  j["problem_parameters"] = r.parameters;
   j["timing_s"] = {{"warm_start", s.warm_start_seconds},
                    {"policy_iteration", s.policy_iteration_seconds},
                    {"refine", s.refine_seconds},
@@ -699,32 +699,48 @@ std::vector<std::string> SharedProblemParameters() {
   return {"domain_lower", "domain_upper", "control_weight", "control_limit", "u_min", "u_max"};
 }
 
-std::vector<std::string> WithSharedParameters(const std::vector<std::string>& own) {
-  std::vector<std::string> names = own;
-  for (const std::string& name : SharedProblemParameters()) names.push_back(name);
-  return names;
+namespace {
+
+// gflags keeps pointers to a flag's name, help, file and storage: they live as long as the program.
+struct ParameterFlag {
+  std::string name, help, current, initial;
+};
+std::deque<ParameterFlag>& ParameterFlags() {
+  static auto* flags = new std::deque<ParameterFlag>;
+  return *flags;
+}
+// The file gflags records for a parameter flag: not this file, so OwnFlags leaves them out.
+constexpr char kParameterFlagFile[] = "problem parameter";
+
+}  // namespace
+
+void RegisterParameterFlags(const ParameterList& parameters) {
+  for (const Parameter& p : parameters.parameters()) {
+    gflags::CommandLineFlagInfo info;
+    CHECK(!gflags::GetCommandLineFlagInfo(p.name.c_str(), &info))
+        << "problem parameter '" << p.name << "' has the name of a flag this program already has"
+        << " (defined in " << info.filename << ")";
+    ParameterFlag& flag = ParameterFlags().emplace_back();
+    flag.name = p.name;
+    flag.help = p.help;
+    flag.current = flag.initial = p.get();
+    gflags::FlagRegisterer registerer(flag.name.c_str(), flag.help.c_str(), kParameterFlagFile,
+                                      &flag.current, &flag.initial);
+  }
 }
 
-bool RestoreParameters(const SavedModel& saved, const std::vector<std::string>& parameters,
-                       const std::vector<std::string>& tolerated, std::string* error) {
-  // The problem is rebuilt through the drivers' own flags, as it was built for training. Only
-  // the problem's declared parameters may be set: a model file is input, and setting any other
-  // flag (--out, --points, --flagfile) would let it write or read files of its choosing.
-  auto contains = [](const std::vector<std::string>& names, const std::string& name) {
-    return std::find(names.begin(), names.end(), name) != names.end();
-  };
-  for (const auto& [name, value] : saved.problem_parameters) {
-    if (!contains(parameters, name)) {
-      gflags::CommandLineFlagInfo info;
-      if (contains(tolerated, name) && gflags::GetCommandLineFlagInfo(name.c_str(), &info) &&
-          info.default_value == value) {
-        continue;
-      }
-      *error = "--model: '" + name + "' is not a parameter of the " + saved.problem + " problem";
-      return false;
-    }
-    if (gflags::SetCommandLineOption(name.c_str(), value.c_str()).empty()) {
-      *error = "--model: unknown or invalid problem parameter " + name + "=" + value;
+bool FlagGiven(const std::string& name) {
+  gflags::CommandLineFlagInfo info;
+  return gflags::GetCommandLineFlagInfo(name.c_str(), &info) && !info.is_default;
+}
+
+bool ParametersFromFlags(const ParameterList& parameters, std::string* error) {
+  for (const Parameter& p : parameters.parameters()) {
+    gflags::CommandLineFlagInfo info;
+    if (!gflags::GetCommandLineFlagInfo(p.name.c_str(), &info) || info.is_default) continue;
+    std::string reason;
+    if (!p.set(info.current_value, &reason)) {
+      *error = "--" + p.name + ": " + reason;
       return false;
     }
   }
@@ -782,7 +798,7 @@ bool RejectTrainingFlags(std::string* error) {
       "verify_starts", "verify_threads", "verify_tolerance", "fit_tolerance", "cost_gap_tolerance",
       "save_model"};  // --save_model has its own message (Main)
   const std::vector<std::string> shared = SharedProblemParameters();
-  for (const auto& flag : OwnFlags({})) {
+  for (const auto& flag : OwnFlags()) {
     if (flag.is_default ||
         std::find(std::begin(kOnSavedModels), std::end(kOnSavedModels), flag.name) !=
             std::end(kOnSavedModels) ||
@@ -953,17 +969,31 @@ std::string Lower(std::string s) {
   return s;
 }
 
-bool ParseProblemFlags(int num_states, int num_controls, Eigen::VectorXd* lower,
-                       Eigen::VectorXd* upper, Eigen::MatrixXd* control_weight,
-                       ControlLimitType* limit_type, Eigen::VectorXd* u_min,
-                       Eigen::VectorXd* u_max, std::string* error) {
+std::string SharedFlagValue(const std::string& name) {
+  if (name == "domain_lower") return FLAGS_domain_lower;
+  if (name == "domain_upper") return FLAGS_domain_upper;
+  if (name == "control_weight") return FLAGS_control_weight;
+  if (name == "control_limit") return FLAGS_control_limit;
+  if (name == "u_min") return FLAGS_u_min;
+  if (name == "u_max") return FLAGS_u_max;
+  LOG(FATAL) << "'" << name << "' is not a shared problem parameter";
+  return "";
+}
+
+bool ParseProblemParameters(int num_states, int num_controls, const ParameterLookup& lookup,
+                            Eigen::VectorXd* lower, Eigen::VectorXd* upper,
+                            Eigen::MatrixXd* control_weight, ControlLimitType* limit_type,
+                            Eigen::VectorXd* u_min, Eigen::VectorXd* u_max, std::string* error) {
+  const std::string domain_lower = lookup("domain_lower"), domain_upper = lookup("domain_upper"),
+                    weight = lookup("control_weight"), limit = lookup("control_limit"),
+                    u_min_text = lookup("u_min"), u_max_text = lookup("u_max");
   // An unset flag leaves its output as it was (the problem's default).
   auto vector_flag = [&](const char* name, const std::string& text, int size, bool broadcast,
                          Eigen::VectorXd* out) {
     return text.empty() || ParseVectorFlag(name, text, size, broadcast, out, error);
   };
-  if (!vector_flag("domain_lower", FLAGS_domain_lower, num_states, false, lower) ||
-      !vector_flag("domain_upper", FLAGS_domain_upper, num_states, false, upper)) {
+  if (!vector_flag("domain_lower", domain_lower, num_states, false, lower) ||
+      !vector_flag("domain_upper", domain_upper, num_states, false, upper)) {
     return false;
   }
   std::string reason;
@@ -971,9 +1001,9 @@ bool ParseProblemFlags(int num_states, int num_controls, Eigen::VectorXd* lower,
     *error = "--domain_lower/--domain_upper: " + reason;
     return false;
   }
-  if (!FLAGS_control_weight.empty()) {
+  if (!weight.empty()) {
     Eigen::VectorXd r;
-    if (!vector_flag("control_weight", FLAGS_control_weight, num_controls * num_controls, false,
+    if (!vector_flag("control_weight", weight, num_controls * num_controls, false,
                      &r)) {
       return false;
     }
@@ -985,16 +1015,16 @@ bool ParseProblemFlags(int num_states, int num_controls, Eigen::VectorXd* lower,
       return false;
     }
   }
-  const bool has_bounds = !FLAGS_u_max.empty() || !FLAGS_u_min.empty();
-  if (!vector_flag("u_max", FLAGS_u_max, num_controls, true, u_max) ||
-      !vector_flag("u_min", FLAGS_u_min, num_controls, true, u_min)) {
+  const bool has_bounds = !u_max_text.empty() || !u_min_text.empty();
+  if (!vector_flag("u_max", u_max_text, num_controls, true, u_max) ||
+      !vector_flag("u_min", u_min_text, num_controls, true, u_min)) {
     return false;
   }
-  if (!FLAGS_u_max.empty() && FLAGS_u_min.empty()) *u_min = -*u_max;
-  if (!FLAGS_u_min.empty() && FLAGS_u_max.empty()) *u_max = -*u_min;
-  if (!FLAGS_control_limit.empty()) {
-    if (!StringToControlLimitType(FLAGS_control_limit, limit_type)) {
-      *error = BadChoice("control_limit", FLAGS_control_limit, "none, clip, tanh");
+  if (!u_max_text.empty() && u_min_text.empty()) *u_min = -*u_max;
+  if (!u_min_text.empty() && u_max_text.empty()) *u_max = -*u_min;
+  if (!limit.empty()) {
+    if (!StringToControlLimitType(limit, limit_type)) {
+      *error = BadChoice("control_limit", limit, "none, clip, tanh");
       return false;
     }
   } else if (has_bounds) {
@@ -1002,7 +1032,7 @@ bool ParseProblemFlags(int num_states, int num_controls, Eigen::VectorXd* lower,
   }
   if (*limit_type != ControlLimitType::kNone && !has_bounds &&
       !(u_max->allFinite() && u_min->allFinite())) {
-    *error = "--control_limit=" + FLAGS_control_limit + " needs --u_max (and optionally --u_min)";
+    *error = "--control_limit=" + limit + " needs --u_max (and optionally --u_min)";
     return false;
   }
   if (!internal::ValidateControlLimits(*limit_type, *u_min, *u_max, *control_weight, &reason)) {
@@ -1440,9 +1470,7 @@ int Report(const RunRecord& r) {
   if (!FLAGS_save_model.empty()) {
     SavedModel saved;
     saved.problem = r.problem;
-    for (const std::string& name : r.parameters) {
-      saved.problem_parameters[name] = gflags::GetCommandLineFlagInfoOrDie(name.c_str()).current_value;
-    }
+    saved.problem_parameters = r.parameters;
     saved.training_settings = TrainingSettings();
     saved.domain_lower = r.domain_lower;
     saved.domain_upper = r.domain_upper;

@@ -26,6 +26,8 @@ xtfc_test(verification_test)
 xtfc_test(training_region_test)
 xtfc_test(policy_test)
 xtfc_test(rollout_test)
+xtfc_test(parameters_test)
+target_link_libraries(parameters_test PRIVATE xtfc::cli)
 # The exported C is compiled by the C compiler a user would use.
 find_program(XTFC_C_COMPILER NAMES cc gcc REQUIRED)
 xtfc_test(c_export_test)

@@ -98,9 +98,17 @@ TEST_F(DriverTest, DoubleIntegratorDefaultsWriteEveryOutput) {
   EXPECT_EQ(s["max_num_iterations"], defaults.ceres.max_num_iterations);
   EXPECT_EQ(s["warm_start"], xtfc::WarmStartToString(defaults.warm_start));
   for (const char* flag : {"seed", "minimizer", "linear_solver", "trust_region_strategy",
-                           "line_search_direction", "num_threads", "state_weight", "output_dir"}) {
+                           "line_search_direction", "num_threads", "output_dir"}) {
     EXPECT_TRUE(s.contains(flag)) << flag;
   }
+  // The problem as it ran, typed through its declaration, beside the shared parameters.
+  const auto& p = j["problem_parameters"];
+  EXPECT_EQ(p["state_weight"], "0.5");
+  EXPECT_EQ(p["domain_lower"], "-1,-1");
+  EXPECT_EQ(p["control_weight"], "0.5");
+  EXPECT_EQ(p["control_limit"], "none");
+  EXPECT_FALSE(p.contains("u_max"));
+  EXPECT_FALSE(s.contains("state_weight"));
 
   const std::string history = Slurp(out / "loss_history.csv");
   // Ceres was skipped (see above): the header alone.
@@ -276,8 +284,13 @@ TEST_F(DriverTest, BadInputFailsCleanly) {
       {"--rollout_weight=0", "--rollout_weight"},
       {"--rollout_rounds=11", "--rollout_rounds"},
       {"--rollout_threads=0", "--rollout_threads"},
-      {"--mass=-5", "--mass: not a parameter of the double_integrator problem"},
-      {"--inertia=1,0,0,0,2,0,0,0,3", "--inertia: not a parameter of the double_integrator"},
+      // Another problem's parameters are not flags of this driver, even at their defaults.
+      {"--mass=-5", "--mass: unknown flag"},
+      {"--mass=1", "--mass: unknown flag"},
+      {"--inertia=1,0,0,0,2,0,0,0,3", "--inertia: unknown flag"},
+      {"--state_weight=0", "--state_weight: must be positive and finite"},
+      {"--state_weight=abc", "--state_weight: 'abc' is not a number"},
+      {"--state_weight=1,2", "--state_weight: expected 1 value, got 2"},
       // gflags' own parse errors, in the drivers' one-line form.
       {"--no_such_flag=1", "--no_such_flag: unknown flag"},
       {"--nonum_hidden", "--nonum_hidden: unknown flag"},
@@ -377,8 +390,10 @@ TEST_F(DriverTest, AttitudeSixStates) {
     const char* expect;
   } cases[] = {
       {"--q_diag=1,1,1", "--q_diag: expected 6 values"},
-      {"--mass=2", "--mass: not a parameter of the attitude problem"},
-      {"--inertia=1,0,0,0,-2,0,0,0,3", "--inertia: the inertia matrix"},
+      {"--mass=2", "--mass: unknown flag"},
+      {"--inertia=1,0,0,0,-2,0,0,0,3", "--inertia: must be positive definite"},
+      {"--inertia=1,1,0,0,2,0,0,0,3", "--inertia: must be symmetric"},
+      {"--inertia=1,0,0,0,1,0,0,0", "--inertia: expected 9 values, got 8"},
       {"--r_diag=1,1,1 --control_weight=1,0,0,0,1,0,0,0,1", "--r_diag: give either"},
   };
   for (const auto& c : cases) {
@@ -780,6 +795,42 @@ TEST_F(DriverTest, PendulumClippedRegionRejected) {
   EXPECT_NE(region["note"].get<std::string>().find("the HJB residual on the domain grew"),
             std::string::npos) << region;
   EXPECT_EQ(region["upper"][1], 2.0);
+}
+
+// A driver's defaults live with its problem (Pendulum::DriverDefaults) and may follow its
+// parameters: lambda follows the limit, unless the command line gives it. The saved model
+// records the problem typed, through its declaration.
+TEST_F(DriverTest, DriverDefaultsFollowTheProblem) {
+  const std::string small = " --num_hidden=20 --num_points=200 --rollout_starts=0 "
+                            "--training_region=domain --mc_trajectories=0 --max_num_iterations=2";
+  const struct {
+    std::string args;
+    double lambda;
+  } cases[] = {{"--control_limit=clip", 1e-24},
+               {"", 1e-28},
+               {"--control_limit=clip --regularization=0", 0.0}};
+  int i = 0;
+  for (const auto& c : cases) {
+    const fs::path out = dir_ / std::to_string(i++);
+    const Result r = Run(XTFC_PENDULUM, c.args + small + " --save_model=" +
+                                            (out / "m.json").string() +
+                                            " --output_dir=" + out.string());
+    ASSERT_TRUE(fs::exists(out / "summary.json")) << c.args << ": " << r.err;
+    const nlohmann::json j = Summary(out);
+    EXPECT_EQ(j["settings"]["regularization"].get<double>(), c.lambda) << c.args;
+    EXPECT_EQ(j["settings"]["num_hidden"], 20);
+    const nlohmann::json saved = nlohmann::json::parse(Slurp(out / "m.json"));
+    EXPECT_EQ(saved["problem_parameters"]["mass"], "1");
+    EXPECT_EQ(saved["problem_parameters"]["q_diag"], "1,1");
+    EXPECT_EQ(saved["problem_parameters"]["control_limit"], c.args.empty() ? "tanh" : "clip");
+    EXPECT_EQ(saved["problem_parameters"]["u_max"], "8");
+  }
+  // Only the problem's own parameters are this driver's flags.
+  const Result pendulum = Run(XTFC_PENDULUM, "--helpfull");
+  EXPECT_NE(pendulum.out.find("-mass (Mass m [kg].)"), std::string::npos);
+  const Result integrator = Run(XTFC_DOUBLE_INTEGRATOR, "--helpfull");
+  EXPECT_EQ(integrator.out.find("-mass "), std::string::npos);
+  EXPECT_NE(integrator.out.find("-state_weight "), std::string::npos);
 }
 
 // A seed at the top of uint64 is a seed like any other, recorded exactly.

@@ -7,7 +7,7 @@
 namespace xtfc {
 namespace {
 
-// The pendulum driver's scales (problem_flags.cc) at its earlier size, without its lambda and the
+// The pendulum driver's scales (paper_cli.cc) at its earlier size, without its lambda and the
 // rollout fit: these tests pin the region's rule on the fits it was measured on.
 SolverOptions PendulumDriverOptions() {
   SolverOptions options;

@@ -30,7 +30,8 @@
 
 #include "gflags/gflags.h"
 #include "xtfc/cli.h"
-#include "problems/problem_flags.h"
+#include "problems/paper_cli.h"
+#include "problems/registry.h"
 
 DEFINE_string(problem, "detumbling", "double_integrator, nonlinear, pendulum, detumbling or "
                                      "attitude (give it as --problem=NAME; the driver's defaults "
@@ -102,10 +103,9 @@ Measurement Measure() {
   Measurement m;
   Problem problem;
   SolverOptions options;
-  if (!BuildProblem(&problem, &m.error) ||
-      !OptionsFromFlags(Problem::kNumStates, &options, &m.error)) {
-    return m;
-  }
+  if (!ProblemFromFlags(&problem, &m.error)) return m;
+  ApplyDriverDefaults(problem);
+  if (!OptionsFromFlags(Problem::kNumStates, &options, &m.error)) return m;
   ValueModel model;
   SolverSummary summary;
   if (!Solve(problem, options, &model, &summary)) {
@@ -350,7 +350,8 @@ int main(int argc, char** argv) {
   }
   // The chosen problem's driver defaults, before the command line can override them.
   const std::string problem = xtfc::cli::FlagOnCommandLine(argc, argv, "problem");
-  xtfc::cli::SetDriverDefaults(problem.empty() ? FLAGS_problem : problem);
+  // An unknown name registers nothing; BenchMain reports it.
+  xtfc::cli::PrepareProblemFlags(problem.empty() ? FLAGS_problem : problem);
   xtfc::cli::Init(
       "Compares solver settings on one xtfc problem at given sizes.\nUsage: xtfc_bench "
       "--problem=NAME --num_hidden=N1,N2 --num_points=M1,M2 --settings='a=b c=d; e=f'",

@@ -26,6 +26,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdint>
@@ -34,6 +35,7 @@
 #include <type_traits>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -58,6 +60,10 @@ void Init(const char* usage, int* argc, char*** argv);
 
 // Prints "error: <message>" on stderr and returns kBadInput.
 int Fail(const std::string& message);
+
+// Sets a flag's default (and its value, where the command line did not give one): a driver's
+// own defaults.
+void SetDefault(const char* flag, const std::string& value);
 
 // Writes text to path through a temporary file renamed into place: a failure leaves no file.
 bool WriteFileAtomically(const std::string& path, const std::string& text, std::string* error);
@@ -98,16 +104,20 @@ class StateReader {
 };
 
 // The flags every problem has: --domain_lower/--domain_upper, --control_weight, --control_limit,
-// --u_min/--u_max (ApplyProblemFlags).
+// --u_min/--u_max (ApplyProblemFlags). A problem's own parameters are its declaration's
+// (parameters.h).
 std::vector<std::string> SharedProblemParameters();
-// own followed by SharedProblemParameters(): every flag that defines a problem's instance.
-std::vector<std::string> WithSharedParameters(const std::vector<std::string>& own);
 
-// Sets the flags named in parameters to the values saved with a model, so that the problem it
-// was trained on is rebuilt from them. Any other name in the file is an error, except one in
-// tolerated at its flag's default (older files list more).
-bool RestoreParameters(const SavedModel& saved, const std::vector<std::string>& parameters,
-                       const std::vector<std::string>& tolerated, std::string* error);
+// Makes each declared parameter a flag of this program, with the parameter's current text as its
+// default: only the problem a driver runs has its parameters among the driver's flags, so another
+// problem's (--mass to the double integrator) is an unknown flag. Call before Init; a name that
+// is already a flag is a programming error.
+void RegisterParameterFlags(const ParameterList& parameters);
+// Sets each parameter given on the command line through its declaration (and checks the pairs
+// that exclude each other); false with "--name: reason".
+bool ParametersFromFlags(const ParameterList& parameters, std::string* error);
+// True when the flag called name was given on the command line (or set by a program).
+bool FlagGiven(const std::string& name);
 
 // The statistics of a verification, four indented lines for a human summary.
 std::string VerificationStatistics(const VerificationSummary& summary);
@@ -124,16 +134,22 @@ void WarnOutsideTrainingBox(int64_t outside, int64_t total);
 // Lower-cased copy, for Ceres' upper-case enum names.
 std::string Lower(std::string s);
 
-// The flags every problem shares, without a problem type: --domain_lower/--domain_upper,
-// --control_weight, --control_limit, --u_min/--u_max. Each output is left untouched when its
-// flag is not set.
-bool ParseProblemFlags(int num_states, int num_controls, Eigen::VectorXd* lower,
-                       Eigen::VectorXd* upper, Eigen::MatrixXd* control_weight,
-                       ControlLimitType* limit_type, Eigen::VectorXd* u_min,
-                       Eigen::VectorXd* u_max, std::string* error);
+// The text of a problem parameter by name, "" where it is not given.
+using ParameterLookup = std::function<std::string(const std::string& name)>;
+// The command line's: a shared problem flag's value.
+std::string SharedFlagValue(const std::string& name);
 
+// The parameters every problem shares, without a problem type: domain_lower/domain_upper,
+// control_weight, control_limit, u_min/u_max, from lookup. Each output is left untouched when
+// its parameter is not given. Errors name the parameter as a flag (--u_max: ...).
+bool ParseProblemParameters(int num_states, int num_controls, const ParameterLookup& lookup,
+                            Eigen::VectorXd* lower, Eigen::VectorXd* upper,
+                            Eigen::MatrixXd* control_weight, ControlLimitType* limit_type,
+                            Eigen::VectorXd* u_min, Eigen::VectorXd* u_max, std::string* error);
+
+// The shared parameters from lookup onto problem, then ValidateProblem.
 template <typename Problem>
-bool ApplyProblemFlags(Problem* problem, std::string* error) {
+bool ApplySharedParameters(const ParameterLookup& lookup, Problem* problem, std::string* error) {
   constexpr int n = Problem::kNumStates;
   constexpr int m = Problem::kNumControls;
   Eigen::VectorXd lower = problem->domain.lower;
@@ -142,7 +158,8 @@ bool ApplyProblemFlags(Problem* problem, std::string* error) {
   ControlLimits<m> limits = GetControlLimits(*problem);
   Eigen::VectorXd u_min = limits.lower;
   Eigen::VectorXd u_max = limits.upper;
-  if (!ParseProblemFlags(n, m, &lower, &upper, &r, &limits.type, &u_min, &u_max, error)) {
+  if (!ParseProblemParameters(n, m, lookup, &lower, &upper, &r, &limits.type, &u_min, &u_max,
+                              error)) {
     return false;
   }
   problem->domain.lower = lower;
@@ -160,10 +177,123 @@ bool ApplyProblemFlags(Problem* problem, std::string* error) {
   return true;
 }
 
+// The shared problem flags onto problem (ApplySharedParameters from the command line).
+template <typename Problem>
+bool ApplyProblemFlags(Problem* problem, std::string* error) {
+  return ApplySharedParameters(SharedFlagValue, problem, error);
+}
+
+// A problem from the command line: its declared parameters, then the shared flags.
+template <typename Problem>
+bool ProblemFromFlags(Problem* problem, std::string* error) {
+  const ParameterList parameters = DeclaredParameters(problem);
+  for (const Parameter& p : parameters.parameters()) {
+    if (!p.excludes.empty() && FlagGiven(p.name) && FlagGiven(p.excludes)) {
+      *error = "--" + p.name + ": give either --" + p.name + " or --" + p.excludes + ", not both";
+      return false;
+    }
+  }
+  return ParametersFromFlags(parameters, error) && ApplyProblemFlags(problem, error);
+}
+
+// Everything that defines problem's instance, as text: its declared parameters (but aliases) and
+// the shared ones at their values (the domain, R row-major, the limit and its bounds where the
+// problem has limits). What a saved model records; ProblemFromParameterValues reads it back.
+template <typename Problem>
+std::map<std::string, std::string> ProblemParameterValues(const Problem& problem) {
+  constexpr int n = Problem::kNumStates;
+  constexpr int m = Problem::kNumControls;
+  Problem copy = problem;
+  std::map<std::string, std::string> values;
+  const ParameterList declared = DeclaredParameters(&copy);
+  for (const Parameter& p : declared.parameters()) {
+    const std::string text = p.get();
+    if (!text.empty()) values[p.name] = text;
+  }
+  values["domain_lower"] = FormatNumbers(problem.domain.lower.data(), n);
+  values["domain_upper"] = FormatNumbers(problem.domain.upper.data(), n);
+  const Eigen::Matrix<double, m, m, (m == 1 ? Eigen::ColMajor : Eigen::RowMajor)> r =
+      problem.control_weight;
+  values["control_weight"] = FormatNumbers(r.data(), m * m);
+  if constexpr (internal::HasControlLimits<Problem>::value) {
+    const ControlLimits<m>& limits = problem.control_limits;
+    values["control_limit"] = ControlLimitTypeToString(limits.type);
+    if (limits.type != ControlLimitType::kNone) {
+      values["u_min"] = FormatNumbers(limits.lower.data(), m);
+      values["u_max"] = FormatNumbers(limits.upper.data(), m);
+    }
+  }
+  return values;
+}
+
+// Whether a name that problem does not declare may stand in a model file at this value (older
+// files recorded every paper problem's parameters at their defaults).
+using ToleratedParameter = std::function<bool(const std::string& name, const std::string& value)>;
+
+// problem (from its defaults) with values applied: its declared parameters through their
+// declaration, then the shared ones. An empty value is one not given. Any other name is an
+// error unless tolerate accepts it: a model file sets nothing but its problem's parameters.
+// Errors: "'name' is not a parameter of the <problem_name> problem", "name: reason".
+template <typename Problem>
+bool ProblemFromParameterValues(const std::map<std::string, std::string>& values,
+                                const std::string& problem_name,
+                                const ToleratedParameter& tolerate, Problem* problem,
+                                std::string* error) {
+  const ParameterList parameters = DeclaredParameters(problem);
+  const std::vector<std::string> shared = SharedProblemParameters();
+  std::map<std::string, std::string> shared_values;
+  for (const auto& [name, text] : values) {
+    const Parameter* p = parameters.Find(name);
+    const bool is_shared = std::find(shared.begin(), shared.end(), name) != shared.end();
+    if (p == nullptr && !is_shared) {
+      if (tolerate && tolerate(name, text)) continue;
+      *error = "'" + name + "' is not a parameter of the " + problem_name + " problem";
+      return false;
+    }
+    if (text.empty()) continue;
+    if (is_shared) {
+      shared_values[name] = text;
+      continue;
+    }
+    std::string reason;
+    if (!p->set(text, &reason)) {
+      *error = "--" + name + ": " + reason;
+      return false;
+    }
+  }
+  return ApplySharedParameters(
+      [&shared_values](const std::string& name) {
+        const auto it = shared_values.find(name);
+        return it == shared_values.end() ? std::string() : it->second;
+      },
+      problem, error);
+}
+
+// True when Problem has DriverDefaults(): the solver settings its driver starts from, as
+// (flag, value) pairs.
+template <typename Problem, typename = void>
+struct HasDriverDefaults : std::false_type {};
+template <typename Problem>
+struct HasDriverDefaults<Problem,
+                         std::void_t<decltype(std::declval<const Problem&>().DriverDefaults())>>
+    : std::true_type {};
+
+// Sets the defaults of the flags problem.DriverDefaults() names, but of none given on the
+// command line: before Init, so that --help shows them, and again once the problem is built,
+// for a default that depends on its parameters (the pendulum's lambda on its limit).
+template <typename Problem>
+void ApplyDriverDefaults(const Problem& problem) {
+  if constexpr (HasDriverDefaults<Problem>::value) {
+    for (const auto& [flag, value] : problem.DriverDefaults()) {
+      if (!FlagGiven(flag)) SetDefault(flag.c_str(), value);
+    }
+  }
+}
+
 // Everything the non-template part needs to report a run.
 struct RunRecord {
   std::string problem;
-  std::vector<std::string> parameters;  // the flags that define the problem, saved with the model
+  std::map<std::string, std::string> parameters;  // ProblemParameterValues, saved with the model
   int num_states = 0;
   int num_controls = 0;
   Eigen::VectorXd domain_lower;
@@ -208,16 +338,13 @@ bool StartsFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
 bool PrepareOutputs(std::string* error);
 // Human summary on stdout; files under --output_dir and --save_model. Returns the exit code.
 int Report(const RunRecord& record);
-// Sets a flag's default before Init parses the command line: a driver's own defaults.
-void SetDefault(const char* flag, const std::string& value);
 
-// own_parameters: the problem's own flags, next to the shared ones; the saved model records them.
+// Solves problem with the solver flags and reports it (name: in the saved model and messages).
 template <typename Problem>
-int Run(const std::string& name, const Problem& problem,
-        const std::vector<std::string>& own_parameters = {}) {
+int Run(const std::string& name, const Problem& problem) {
   RunRecord record;
   record.problem = name;
-  record.parameters = WithSharedParameters(own_parameters);
+  record.parameters = ProblemParameterValues(problem);
   record.num_states = Problem::kNumStates;
   record.num_controls = Problem::kNumControls;
   record.domain_lower = problem.domain.lower;
@@ -390,16 +517,18 @@ int EvaluateModel(const Problem& problem, const SavedModel& saved, const std::st
 }
 
 
-// Rebuilds the problem a model was saved from: restores its parameters (RestoreParameters), calls
-// build(problem, error) and checks the file's shapes against the problem type.
-template <typename Problem, typename Build>
-bool ProblemFromSavedModel(const SavedModel& saved, const std::vector<std::string>& parameters,
-                           const std::vector<std::string>& tolerated, Build&& build,
+// Rebuilds the problem a model was saved from, from the problem's defaults and the file's
+// parameters through the problem's declaration (ProblemFromParameterValues: no flag is set), then
+// build(problem, error) where given, and checks the file's shapes against the problem type.
+template <typename Problem>
+bool ProblemFromSavedModel(const SavedModel& saved, const ToleratedParameter& tolerate,
+                           const std::function<bool(Problem*, std::string*)>& build,
                            Problem* problem, std::string* error) {
   constexpr int n = Problem::kNumStates;
   constexpr int m = Problem::kNumControls;
-  if (!RestoreParameters(saved, parameters, tolerated, error)) return false;
-  if (!build(problem, error)) {
+  if (!ProblemFromParameterValues(saved.problem_parameters, saved.problem, tolerate, problem,
+                                  error) ||
+      (build && !build(problem, error))) {
     *error = "--model: its problem parameters: " + *error;
     return false;
   }
@@ -425,19 +554,17 @@ template <typename Problem>
 struct ProblemCli {
   std::string name;   // in saved models and messages (default: Problem::kName)
   std::string usage;  // the --help text (default: one line naming the problem)
-  // The problem's own flags, defined by the user's program; the saved model records them next
-  // to the shared ones (SharedProblemParameters), and a model file can set nothing else.
-  std::vector<std::string> own_parameters;
-  // Names an older model file may carry at their flags' defaults.
-  std::vector<std::string> tolerated;
-  // Called before the command line is parsed: the program's own flag defaults (SetDefault).
-  std::function<void()> set_defaults;
-  // Builds the problem from the flags (its own, then ApplyProblemFlags for the shared ones);
-  // false with "--flag: reason". Default: ApplyProblemFlags on Problem().
+  // Runs once the problem's declared and shared parameters are set, from the command line or a
+  // saved model: checks across parameters, members derived from several; false with
+  // "--flag: reason". Optional.
   std::function<bool(Problem*, std::string*)> build;
+  // Names not of this problem that a model file may carry (older files recorded more). Optional.
+  ToleratedParameter tolerate;
 };
 
-// A whole driver for Problem, as the paper's problems have:
+// A whole driver for Problem, as the paper's problems have. Its flags are the solver's, the shared
+// problem flags and the problem's declared parameters (DeclareParameters, parameters.h), with
+// Problem::DriverDefaults() where it has them:
 //   - no --model: solve (Run): flags in, Solve, validation, the closed loop, --verify_starts,
 //     summary.json and the CSVs under --output_dir, --save_model;
 //   - --model=M --points=P [--out=O]: V, grad V and u of a saved model of this problem at each
@@ -460,33 +587,35 @@ int Main(int argc, char** argv, ProblemCli<Problem> cli = {}) {
                 " problem from the HJB equation with X-TFC and Ceres.\nUsage: " + argv[0] +
                 " [flags] | --model=M --points=P [--out=O] | --model=M --verify_starts=N";
   }
-  if (!cli.build) {
-    cli.build = [](Problem* problem, std::string* error) {
-      return ApplyProblemFlags(problem, error);
-    };
+  Problem problem;  // its defaults, then the command line's or the model file's parameters
+  std::vector<std::string> parameters = SharedProblemParameters();
+  {
+    Problem defaults;
+    const ParameterList declared = DeclaredParameters(&defaults);
+    RegisterParameterFlags(declared);
+    for (const Parameter& p : declared.parameters()) parameters.push_back(p.name);
+    ApplyDriverDefaults(defaults);
+    // A driver default may set a problem parameter that another default depends on (the
+    // pendulum's limit, its lambda), so that --help shows what runs.
+    std::string ignored;
+    if (ApplyProblemFlags(&defaults, &ignored)) ApplyDriverDefaults(defaults);
   }
-  for (const std::string& parameter : cli.own_parameters) {
-    gflags::CommandLineFlagInfo info;
-    CHECK(gflags::GetCommandLineFlagInfo(parameter.c_str(), &info))
-        << "xtfc::cli::Main: own parameter '" << parameter << "' is not a defined flag";
-  }
-  if (cli.set_defaults) cli.set_defaults();
   Init(cli.usage.c_str(), &argc, &argv);
-  const std::vector<std::string> parameters = WithSharedParameters(cli.own_parameters);
   const SavedModelFlags flags = GetSavedModelFlags();
   std::string error;
   if (flags.model.empty()) {
     if (!flags.points.empty() || !flags.out.empty()) {
       return Fail("--points/--out: evaluate a saved model, given with --model");
     }
-    Problem problem;
-    if (!cli.build(&problem, &error)) return Fail(error);
-    return Run(cli.name, problem, cli.own_parameters);
+    if (!ProblemFromFlags(&problem, &error) || (cli.build && !cli.build(&problem, &error))) {
+      return Fail(error);
+    }
+    ApplyDriverDefaults(problem);
+    return Run(cli.name, problem);
   }
   // A saved model fixes its problem: a parameter given beside it would be silently replaced.
   for (const std::string& name : parameters) {
-    gflags::CommandLineFlagInfo info;
-    if (gflags::GetCommandLineFlagInfo(name.c_str(), &info) && !info.is_default) {
+    if (FlagGiven(name)) {
       return Fail("--" + name + ": not with --model, whose problem parameters are used");
     }
   }
@@ -500,8 +629,7 @@ int Main(int argc, char** argv, ProblemCli<Problem> cli = {}) {
   if (saved.problem != cli.name) {
     return Fail("--model: a model of the " + saved.problem + " problem, not of " + cli.name);
   }
-  Problem problem;
-  if (!ProblemFromSavedModel(saved, parameters, cli.tolerated, cli.build, &problem, &error)) {
+  if (!ProblemFromSavedModel(saved, cli.tolerate, cli.build, &problem, &error)) {
     return Fail(error);
   }
   if (!flags.points.empty()) return EvaluateModel(problem, saved, flags.points, flags.out);

@@ -9,6 +9,7 @@
 //   whitening.h    the same blocks on whitened coordinates beta = S^-1 R^-1 gamma
 //   lqr.h          the Riccati equation of the linearisation
 //   model_io.h     saving and loading a trained model (JSON)
+//   parameters.h   a problem's declared parameters (flags, saved models)
 //   c_export.h     a trained controller as dependency-free C99 (xtfc_export)
 //   solver.h       SolverOptions, SolverSummary, Solve() and its steps
 //   folded_value.h V and grad V folded for evaluation, in one pass over the neurons
@@ -30,6 +31,7 @@
 #include "xtfc/hjb_residual.h"
 #include "xtfc/lqr.h"
 #include "xtfc/model_io.h"
+#include "xtfc/parameters.h"
 #include "xtfc/policy.h"
 #include "xtfc/problem.h"
 #include "xtfc/rollout_costs.h"
