@@ -49,9 +49,11 @@ if(XTFC_BUILD_DRIVERS)
     XTFC_CHAIN="$<TARGET_FILE:xtfc_chain>"
     XTFC_EVAL="$<TARGET_FILE:xtfc_eval>"
     XTFC_VERIFY="$<TARGET_FILE:xtfc_verify>"
-    XTFC_EXPORT="$<TARGET_FILE:xtfc_export>")
+    XTFC_EXPORT="$<TARGET_FILE:xtfc_export>"
+    XTFC_BENCH="$<TARGET_FILE:xtfc_bench>")
   add_dependencies(driver_test xtfc_double_integrator xtfc_nonlinear xtfc_pendulum
-    xtfc_detumbling xtfc_attitude xtfc_exact6 xtfc_chain xtfc_eval xtfc_verify xtfc_export)
+    xtfc_detumbling xtfc_attitude xtfc_exact6 xtfc_chain xtfc_eval xtfc_verify xtfc_export
+    xtfc_bench)
   gtest_discover_tests(driver_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endif()
 

@@ -833,6 +833,40 @@ TEST_F(DriverTest, DriverDefaultsFollowTheProblem) {
   EXPECT_NE(integrator.out.find("-state_weight "), std::string::npos);
 }
 
+// xtfc_bench on a problem it does not know: a driver built on cli::Main (the chain is written as
+// a user's problem is), measured from the files it writes; the setting's problem parameters are
+// the driver's, checked by it.
+TEST_F(DriverTest, BenchRunsAUsersDriver) {
+  const fs::path csv = dir_ / "bench.csv";
+  const std::string common = "--driver=" + std::string(XTFC_CHAIN) +
+                             " --num_hidden=30 --num_points=300 --repetitions=1 --csv=" +
+                             csv.string();
+  Result r = Run(XTFC_BENCH, common + " --settings='oscillators=2 hardening=0'");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const std::string text = Slurp(csv);
+  const size_t row = text.find("\nchain,30,300,\"oscillators=2 hardening=0\",trust_region,");
+  ASSERT_NE(row, std::string::npos) << text;
+  EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 2) << text;
+  // The quadratic chain is exact to rounding; the row says so and what it measured.
+  const std::string line = text.substr(row + 1, text.find('\n', row + 1) - row - 1);
+  std::vector<std::string> cells;
+  std::stringstream in(line);
+  for (std::string cell; std::getline(in, cell, ',');) cells.push_back(cell);
+  ASSERT_EQ(cells.size(), 25u) << line;
+  EXPECT_LE(std::stod(cells[22]), 1e-10) << line;
+  EXPECT_EQ(cells[23], "relative_value_error");
+  EXPECT_GT(std::stod(cells[24]), 1.0) << line;  // peak RSS, MB
+  fs::remove(csv);
+  for (const std::string& bad : {std::string(" --settings=stiffness=-1"),
+                                 std::string(" --problem=pendulum"),
+                                 std::string(" --driver=") + dir_.string()}) {
+    r = Run(XTFC_BENCH, common + bad);
+    EXPECT_EQ(r.code, 1) << bad << ": " << r.err;
+    EXPECT_EQ(r.err.rfind("error: ", 0), 0u) << bad << ": " << r.err;
+    EXPECT_FALSE(fs::exists(csv)) << bad;
+  }
+}
+
 // A seed at the top of uint64 is a seed like any other, recorded exactly.
 TEST_F(DriverTest, LargestSeed) {
   const Result r = Run(XTFC_DOUBLE_INTEGRATOR, "--seed=18446744073709551615 --mc_trajectories=0 "

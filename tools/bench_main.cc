@@ -11,13 +11,22 @@
 // algebra of one Gauss-Newton step on this machine, J^T J by BLAS dsyrk plus its Cholesky
 // (dpotrf), and prints each setting's seconds per iteration as a multiple of it. It prints
 // figures and never asserts.
+//
+//   xtfc_bench --driver=path/to/my_driver --num_hidden=200 --num_points=2000 --settings="; a=b"
+//
+// benches a problem xtfc does not know, a user's driver built on xtfc::cli::Main: each run is
+// that program with the size, the setting's flags (its own parameters among them) and
+// --mc_trajectories=0, measured from the summary.json and loss_history.csv it writes.
 
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <fcntl.h>
+
 #include <algorithm>
 #include <chrono>
+#include <filesystem>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -29,6 +38,7 @@
 #include <vector>
 
 #include "gflags/gflags.h"
+#include "nlohmann/json.hpp"
 #include "xtfc/cli.h"
 #include "problems/paper_cli.h"
 #include "problems/registry.h"
@@ -40,6 +50,8 @@ DEFINE_string(settings, "", "Settings to compare, ';'-separated; each a space-se
                             "of driver flags name=value (empty: the defaults).");
 DEFINE_int32(repetitions, 3, "Runs per size and setting (median and min-max are reported).");
 DEFINE_string(csv, "", "Also write the table as CSV here.");
+DEFINE_string(driver, "", "A driver built on xtfc::cli::Main (a user's problem) to bench instead "
+                          "of --problem: each run executes it with the setting's flags.");
 
 extern "C" {
 void dsyrk_(const char* uplo, const char* trans, const int* n, const int* k, const double* alpha,
@@ -60,7 +72,26 @@ struct Measurement {
   double per_iteration = 0, linear_iterations = 0;
   bool relative_value_error = false;  // accuracy is max |V - V*| / max |V*|, else max |res|
   double peak_mb = 0;
+  // The options as run, for the CSV: minimizer, strategy or direction, linear solver, dense
+  // library, preconditioner, Jacobian, whitened, threads (comma-separated, Ceres' names).
+  std::string options;
+  std::string problem;  // the problem's name, as the run reports it
+  int exit_code = 0;  // a driver's (--driver): a verdict (3, 4, 5) still measured the run
 };
+
+// The CSV's option columns for options.
+std::string OptionColumns(const SolverOptions& options) {
+  const ceres::Solver::Options& c = options.ceres;
+  const bool trust_region = c.minimizer_type == ceres::TRUST_REGION;
+  return Lower(ceres::MinimizerTypeToString(c.minimizer_type)) + "," +
+         Lower(trust_region ? ceres::TrustRegionStrategyTypeToString(c.trust_region_strategy_type)
+                            : ceres::LineSearchDirectionTypeToString(c.line_search_direction_type)) +
+         "," + Lower(ceres::LinearSolverTypeToString(c.linear_solver_type)) + "," +
+         Lower(ceres::DenseLinearAlgebraLibraryTypeToString(c.dense_linear_algebra_library_type)) +
+         "," + Lower(ceres::PreconditionerTypeToString(c.preconditioner_type)) + "," +
+         JacobianTypeToString(options.jacobian) + "," + (options.whiten ? "true" : "false") + "," +
+         std::to_string(c.num_threads);
+}
 
 std::vector<std::string> Split(const std::string& text, char separator) {
   std::vector<std::string> parts;
@@ -116,6 +147,8 @@ Measurement Measure() {
       ValidationPoints(problem.domain.lower, problem.domain.upper, options.model.seed);
   const ValidationReport v = Validate(problem, model, points);
   m.ok = true;
+  m.problem = FLAGS_problem;
+  m.options = OptionColumns(options);
   m.iterations = summary.iterations;
   m.warm = summary.warm_start_seconds + summary.policy_iteration_seconds;
   m.refine = summary.refine_seconds;
@@ -161,7 +194,7 @@ Measurement RunChild(const std::string& setting, int num_hidden, int num_points)
     out << std::setprecision(17) << r.ok << " " << r.iterations << " " << r.warm << " "
         << r.refine << " " << r.total << " " << r.final_cost << " " << r.accuracy << " "
         << r.per_iteration << " " << r.linear_iterations << " " << r.relative_value_error << " "
-        << r.error;
+        << (r.options.empty() ? "-" : r.options) << " " << r.error;
     const std::string text = out.str();
     if (write(fds[1], text.data(), text.size()) < 0) _exit(2);
     close(fds[1]);
@@ -178,11 +211,130 @@ Measurement RunChild(const std::string& setting, int num_hidden, int num_points)
   wait4(pid, &status, 0, &usage);
   std::istringstream in(text);
   in >> m.ok >> m.iterations >> m.warm >> m.refine >> m.total >> m.final_cost >> m.accuracy >>
-      m.per_iteration >> m.linear_iterations >> m.relative_value_error;
+      m.per_iteration >> m.linear_iterations >> m.relative_value_error >> m.options;
   std::getline(in, m.error);
   m.error = Trim(m.error);
   if (!in && text.empty()) m.error = "the run crashed (status " + std::to_string(status) + ")";
   m.peak_mb = usage.ru_maxrss / 1024.0;  // kilobytes on Linux
+  return m;
+}
+
+// The setting's items as flags: "a=b --c=d" -> {"--a=b", "--c=d"}.
+std::vector<std::string> SettingFlags(const std::string& setting) {
+  std::vector<std::string> flags;
+  for (const std::string& raw : Split(setting, ' ')) {
+    const std::string item = Trim(raw);
+    if (!item.empty()) flags.push_back(item.rfind("--", 0) == 0 ? item : "--" + item);
+  }
+  return flags;
+}
+
+double Median(std::vector<double> values) {
+  return values.empty() ? 0 : internal::Median(values);
+}
+
+// Reads what a driver's run wrote to dir into m; false with m.error.
+bool ReadDriverRun(const std::string& dir, Measurement* m) {
+  std::ifstream file(dir + "/summary.json");
+  const nlohmann::json j = nlohmann::json::parse(file, nullptr, false);
+  if (j.is_discarded()) {
+    m->error = "--driver: wrote no readable summary.json";
+    return false;
+  }
+  try {
+    const nlohmann::json& t = j.at("timing_s");
+    const nlohmann::json& s = j.at("solver");
+    const nlohmann::json& settings = j.at("settings");
+    const nlohmann::json& v = j.at("validation");
+    m->problem = j.at("problem").get<std::string>();
+    m->iterations = s.at("iterations").get<int>();
+    m->warm = t.at("warm_start").get<double>() + t.at("policy_iteration").get<double>();
+    m->refine = t.at("refine").get<double>();
+    m->total = t.at("total").get<double>();
+    m->final_cost = s.at("final_cost").is_number() ? s.at("final_cost").get<double>() : NAN;
+    m->relative_value_error = v.contains("max_abs_exact_value");
+    m->accuracy = m->relative_value_error ? v.at("max_abs_value_error").get<double>() /
+                                                v.at("max_abs_exact_value").get<double>()
+                                          : v.at("max_abs_residual").get<double>();
+    const std::string minimizer = settings.at("minimizer").get<std::string>();
+    m->options = minimizer + "," +
+                 settings.at(minimizer == "trust_region" ? "trust_region_strategy"
+                                                         : "line_search_direction")
+                     .get<std::string>() +
+                 "," + settings.at("linear_solver").get<std::string>() + "," +
+                 settings.at("dense_linear_algebra_library").get<std::string>() + "," +
+                 settings.at("preconditioner").get<std::string>() + "," +
+                 s.at("jacobian").get<std::string>() + "," +
+                 (s.at("whitened").get<bool>() ? "true" : "false") + "," +
+                 std::to_string(settings.at("num_threads").get<int64_t>());
+  } catch (const nlohmann::json::exception& e) {
+    m->error = std::string("--driver: summary.json lacks a field: ") + e.what();
+    return false;
+  }
+  // Ceres' iterations 1..: iteration_seconds and linear_solver_iterations.
+  std::ifstream history(dir + "/loss_history.csv");
+  std::string line;
+  std::getline(history, line);  // header
+  std::vector<double> seconds, linear;
+  while (std::getline(history, line)) {
+    const std::vector<std::string> cells = Split(line, ',');
+    if (cells.size() < 6 || cells[0] == "0") continue;
+    seconds.push_back(std::atof(cells[4].c_str()));
+    linear.push_back(std::atof(cells[5].c_str()));
+  }
+  m->per_iteration = Median(seconds);
+  m->linear_iterations = Median(linear);
+  m->ok = true;
+  return true;
+}
+
+// One run of --driver: the program with the size, the setting and --mc_trajectories=0, in a
+// child process (its peak memory is its own), measured from the files it writes to a temporary
+// directory. A verdict exit (3, 4, 5) still measured the run; 1 (bad input) and 2 did not.
+Measurement RunDriver(const std::string& setting, int num_hidden, int num_points) {
+  Measurement m;
+  char dir_template[] = "/tmp/xtfc_bench_XXXXXX";
+  if (mkdtemp(dir_template) == nullptr) {
+    m.error = "cannot create a temporary directory";
+    return m;
+  }
+  const std::string dir = dir_template;
+  std::vector<std::string> args = {FLAGS_driver, "--num_hidden=" + std::to_string(num_hidden),
+                                   "--num_points=" + std::to_string(num_points),
+                                   "--mc_trajectories=0"};
+  for (const std::string& flag : SettingFlags(setting)) args.push_back(flag);
+  args.push_back("--output_dir=" + dir);
+  std::cout.flush();
+  const pid_t pid = fork();
+  if (pid == 0) {
+    const int null = open("/dev/null", O_WRONLY);
+    const int err = open((dir + "/stderr").c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (null < 0 || err < 0 || dup2(null, 1) < 0 || dup2(err, 2) < 0) _exit(126);
+    std::vector<char*> argv;
+    for (std::string& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    execv(argv[0], argv.data());
+    _exit(127);
+  }
+  int status = 0;
+  struct rusage usage;
+  wait4(pid, &status, 0, &usage);
+  m.peak_mb = usage.ru_maxrss / 1024.0;  // kilobytes on Linux
+  m.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  std::ifstream err(dir + "/stderr");
+  std::string line, error_line;
+  while (std::getline(err, line)) {
+    if (line.rfind("error: ", 0) == 0 && error_line.empty()) error_line = line.substr(7);
+  }
+  if (m.exit_code == 127) {
+    m.error = "--driver: cannot run " + FLAGS_driver;
+  } else if (m.exit_code == 0 || m.exit_code >= 3) {
+    ReadDriverRun(dir, &m);
+  } else {
+    m.error = error_line.empty() ? "exit " + std::to_string(m.exit_code) : error_line;
+  }
+  std::error_code ignored;
+  std::filesystem::remove_all(dir, ignored);
   return m;
 }
 
@@ -237,8 +389,16 @@ std::string Describe(const std::string& setting) {
 }
 
 int BenchMain(const std::vector<int>& sizes_hidden, const std::vector<int>& sizes_points) {
+  const bool driver = !FLAGS_driver.empty();
   const std::vector<std::string> problems = ProblemNames();
-  if (std::find(problems.begin(), problems.end(), FLAGS_problem) == problems.end()) {
+  if (driver) {
+    if (access(FLAGS_driver.c_str(), X_OK) != 0 || std::filesystem::is_directory(FLAGS_driver)) {
+      return Fail("--driver: " + FLAGS_driver + " is not an executable file");
+    }
+    if (FlagGiven("problem")) {
+      return Fail("--problem: not with --driver, whose problem is its own");
+    }
+  } else if (std::find(problems.begin(), problems.end(), FLAGS_problem) == problems.end()) {
     std::string choices;
     for (const std::string& name : problems) choices += (choices.empty() ? "" : ", ") + name;
     return Fail("--problem: unknown value '" + FLAGS_problem + "' (choices: " + choices + ")");
@@ -247,10 +407,12 @@ int BenchMain(const std::vector<int>& sizes_hidden, const std::vector<int>& size
   int num_states = 0;
   VisitProblem(FLAGS_problem, [&](auto problem) { num_states = decltype(problem)::kNumStates; });
   const std::vector<std::string> settings = Split(FLAGS_settings, ';');
-  // Check every setting up front and resolve it to options for the CSV's columns; FlagSaver
-  // restores the flags afterwards.
-  std::vector<SolverOptions> resolved;
+  const std::string title = driver ? std::filesystem::path(FLAGS_driver).filename().string()
+                                   : FLAGS_problem;
+  // Check every setting up front against this program's flags (FlagSaver restores them
+  // afterwards); a driver, which has flags of its own, checks them itself on its first run.
   for (const std::string& setting : settings) {
+    if (driver) break;
     gflags::FlagSaver saver;
     std::string error;
     SolverOptions options;
@@ -258,7 +420,6 @@ int BenchMain(const std::vector<int>& sizes_hidden, const std::vector<int>& size
     if (!OptionsFromFlags(num_states, &options, &error)) {
       return Fail("--settings '" + Trim(setting) + "': " + error);
     }
-    resolved.push_back(options);
   }
   std::ostringstream csv;
   csv << "problem,num_hidden,num_points,setting,minimizer,strategy_or_direction,linear_solver,"
@@ -269,7 +430,7 @@ int BenchMain(const std::vector<int>& sizes_hidden, const std::vector<int>& size
   for (int num_hidden : sizes_hidden) {
     for (int num_points : sizes_points) {
       const double algebra = GaussNewtonAlgebraSeconds(num_points, num_hidden);
-      std::cout << "\n### " << FLAGS_problem << ", " << num_hidden << " neurons x " << num_points
+      std::cout << "\n### " << title << ", " << num_hidden << " neurons x " << num_points
                 << " points\n\nDense algebra of one Gauss-Newton step on this machine (dsyrk "
                    "J^T J + dpotrf): "
                 << std::setprecision(3) << algebra << " s\n\n"
@@ -279,9 +440,14 @@ int BenchMain(const std::vector<int>& sizes_hidden, const std::vector<int>& size
                 << "|---|---|---|---|---|---|---|---|---|---|\n";
       for (size_t index = 0; index < settings.size(); ++index) {
         const std::string& setting = settings[index];
-        const ceres::Solver::Options& c = resolved[index].ceres;
         std::vector<Measurement> runs;
-        for (int r = 0; r < FLAGS_repetitions; ++r) runs.push_back(RunChild(setting, num_hidden, num_points));
+        for (int r = 0; r < FLAGS_repetitions; ++r) {
+          runs.push_back(driver ? RunDriver(setting, num_hidden, num_points)
+                                : RunChild(setting, num_hidden, num_points));
+          if (driver && runs.back().exit_code == 1) {
+            return Fail("--settings '" + Trim(setting) + "': " + runs.back().error);
+          }
+        }
         if (!runs[0].ok) {
           std::cout << "| `" << Describe(setting) << "` | failed: " << runs[0].error
                     << " | | | | | | | | |\n";
@@ -303,24 +469,14 @@ int BenchMain(const std::vector<int>& sizes_hidden, const std::vector<int>& size
                   << " (" << m.linear_iterations << ") | " << internal::Median(warm) << " | " << internal::Median(refine) << " | " << internal::Median(total)
                   << " (" << lo << "-" << hi << ") | " << per_iteration << " | "
                   << per_iteration / algebra << " | " << m.final_cost << " | " << m.accuracy
-                  << (m.relative_value_error ? " (rel. V error)" : " (max residual)") << " | "
+                  << (m.relative_value_error ? " (rel. V error" : " (max residual")
+                  << (m.exit_code != 0 ? ", exit " + std::to_string(m.exit_code) : "") << ") | "
                   << std::setprecision(4) << *std::max_element(peak.begin(), peak.end())
                   << " |\n";
         std::cout.flush();
-        // The CSV names the setting's resolved options in Ceres' vocabulary.
-        const bool trust_region = c.minimizer_type == ceres::TRUST_REGION;
-        csv << FLAGS_problem << "," << num_hidden << "," << num_points << ",\"" << Describe(setting)
-            << "\"," << std::setprecision(6) << Lower(ceres::MinimizerTypeToString(c.minimizer_type))
-            << ","
-            << Lower(trust_region
-                         ? ceres::TrustRegionStrategyTypeToString(c.trust_region_strategy_type)
-                         : ceres::LineSearchDirectionTypeToString(c.line_search_direction_type))
-            << "," << Lower(ceres::LinearSolverTypeToString(c.linear_solver_type)) << ","
-            << Lower(ceres::DenseLinearAlgebraLibraryTypeToString(
-                   c.dense_linear_algebra_library_type))
-            << "," << Lower(ceres::PreconditionerTypeToString(c.preconditioner_type)) << ","
-            << JacobianTypeToString(resolved[index].jacobian) << ","
-            << (resolved[index].whiten ? "true" : "false") << "," << c.num_threads << ",";
+        // The CSV names the options as run in Ceres' vocabulary.
+        csv << m.problem << "," << num_hidden << "," << num_points << ",\"" << Describe(setting)
+            << "\"," << std::setprecision(6) << m.options << ",";
         csv << m.iterations << "," << m.linear_iterations << "," << internal::Median(warm) << "," << internal::Median(refine) << ","
             << internal::Median(total) << "," << lo << "," << hi << "," << per_iteration << ","
             << per_iteration / algebra << "," << m.final_cost << "," << m.accuracy << ","
@@ -350,11 +506,14 @@ int main(int argc, char** argv) {
   }
   // The chosen problem's driver defaults, before the command line can override them.
   const std::string problem = xtfc::cli::FlagOnCommandLine(argc, argv, "problem");
-  // An unknown name registers nothing; BenchMain reports it.
-  xtfc::cli::PrepareProblemFlags(problem.empty() ? FLAGS_problem : problem);
+  // An unknown name registers nothing; BenchMain reports it. A --driver has its own.
+  if (xtfc::cli::FlagOnCommandLine(argc, argv, "driver").empty()) {
+    xtfc::cli::PrepareProblemFlags(problem.empty() ? FLAGS_problem : problem);
+  }
   xtfc::cli::Init(
       "Compares solver settings on one xtfc problem at given sizes.\nUsage: xtfc_bench "
-      "--problem=NAME --num_hidden=N1,N2 --num_points=M1,M2 --settings='a=b c=d; e=f'",
+      "--problem=NAME --num_hidden=N1,N2 --num_points=M1,M2 --settings='a=b c=d; e=f' | "
+      "xtfc_bench --driver=PROGRAM ... (a driver built on xtfc::cli::Main)",
       &argc, &argv);
   return xtfc::cli::BenchMain(hidden, points);
 }
