@@ -30,7 +30,7 @@ int ChainMain(int argc, char** argv) {
       "(2K states, one force at the free end; the exact value is the chain's energy) with "
       "X-TFC and Ceres.\nUsage: xtfc_chain --oscillators=K [--hardening=1 --stiffness=1 "
       "--dissipation=0.5] [flags] | --model=M --points=P [--out=O] | --model=M "
-      "--verify_starts=N";
+      "--verify_starts=N | --model=M --export_c --output_dir=D";
   return Main<Chain<K>>(argc, argv, cli);
 }
 #endif  // XTFC_CHAIN_DEFINE_MAIN

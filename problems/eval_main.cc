@@ -33,6 +33,8 @@ namespace {
 int ToolMain() {
   if (FLAGS_model.empty()) return Fail("--model: required");
   if (FLAGS_points.empty()) return Fail("--points: required");
+  std::string error;
+  if (!RejectExportFlags(&error)) return Fail(error);
   return RunOnSavedModel(FLAGS_model, [](const auto& problem, const SavedModel& saved) {
     return EvaluateModel(problem, saved, FLAGS_points, FLAGS_out);
   });

@@ -27,7 +27,8 @@ ProblemCli<Problem> PaperCli(const std::string& usage = "") {
   ProblemCli<Problem> cli;
   cli.name = ProblemName<Problem>();
   cli.usage = usage + "\nWith a saved model of this problem: --model=M --points=P [--out=O] to "
-                      "evaluate it, --model=M --verify_starts=N to verify it.";
+                      "evaluate it, --model=M --verify_starts=N to verify it, --model=M "
+                      "--export_c --output_dir=D to write it as C99.";
   cli.tolerate = IsRegisteredProblemDefault;
   return cli;
 }

@@ -167,6 +167,14 @@ DEFINE_string(out, "", "With --model and --points: output CSV (default: standard
 DEFINE_string(output_dir, "", "Directory for summary.json, loss_history.csv, value_grid.csv, "
                               "trajectories.csv.");
 DEFINE_string(save_model, "", "Path of the trained model (JSON) for xtfc_eval.");
+DEFINE_bool(export_c, false, "With --model and --output_dir: write the model as a dependency-free "
+                             "C99 controller, <prefix>.h and <prefix>.c (as xtfc_export does).");
+DEFINE_string(prefix, "xtfc", "Of an export: prefix of the C names and of the two files (a C "
+                              "identifier).");
+DEFINE_string(input_matrix, "auto",
+              "Of an export: auto (fold B in where it is constant over the training box, else a "
+              "hook), constant (fold it in; an error where it is not constant) or hook (the user "
+              "supplies <prefix>_input_matrix).");
 
 namespace xtfc::cli {
 namespace {
@@ -788,14 +796,64 @@ int ReportVerification(const std::string& title, const VerificationReport& repor
   return code;
 }
 
+bool ExportOptionsFromFlags(CExportOptions* options, std::string* error) {
+  if (FLAGS_output_dir.empty()) {
+    *error = "--output_dir: required for an export";
+    return false;
+  }
+  options->prefix = FLAGS_prefix;
+  if (FLAGS_input_matrix == "auto") {
+    options->input_matrix = InputMatrixExport::kAuto;
+  } else if (FLAGS_input_matrix == "constant") {
+    options->input_matrix = InputMatrixExport::kConstant;
+  } else if (FLAGS_input_matrix == "hook") {
+    options->input_matrix = InputMatrixExport::kHook;
+  } else {
+    *error = BadChoice("input_matrix", FLAGS_input_matrix, "auto, constant, hook");
+    return false;
+  }
+  if (!options->IsValid(error)) {
+    *error = "--" + *error;
+    return false;
+  }
+  return true;
+}
+
+bool RejectExportFlags(std::string* error) {
+  for (const char* name : {"export_c", "prefix", "input_matrix"}) {
+    if (FlagGiven(name)) {
+      *error = std::string("--") + name + ": exports a saved model: give --model=M --export_c";
+      return false;
+    }
+  }
+  return true;
+}
+
+int WriteExport(const CExport& code, const CExportOptions& options, const std::string& title,
+                int num_hidden) {
+  std::string error;
+  if (!PrepareOutputs(&error)) return Fail(error);
+  const std::string base = FLAGS_output_dir + "/" + options.prefix;
+  if (!WriteFilesAtomically({{base + ".h", code.header}, {base + ".c", code.source}}, &error)) {
+    return Fail("--output_dir: " + error);
+  }
+  std::cout << title << ": " << base << ".h, " << base << ".c (" << num_hidden << " neurons"
+            << (code.input_matrix_hook ? "; supply " + options.prefix + "_input_matrix and " +
+                                             options.prefix + "_input_matrixf"
+                                       : "; B folded in")
+            << ")\n";
+  return kSuccess;
+}
+
 SavedModelFlags GetSavedModelFlags() {
-  return {FLAGS_model, FLAGS_points, FLAGS_out, FLAGS_save_model};
+  return {FLAGS_model, FLAGS_points, FLAGS_out, FLAGS_save_model, FLAGS_export_c};
 }
 
 bool RejectTrainingFlags(std::string* error) {
   static const char* const kOnSavedModels[] = {
       "model",         "points",         "out",           "output_dir",     "seed",
       "verify_starts", "verify_threads", "verify_tolerance", "fit_tolerance", "cost_gap_tolerance",
+      "export_c",      "prefix",         "input_matrix",
       "save_model"};  // --save_model has its own message (Main)
   const std::vector<std::string> shared = SharedProblemParameters();
   for (const auto& flag : OwnFlags()) {
@@ -901,7 +959,15 @@ std::string FlagOnCommandLine(int argc, char** argv, const std::string& name) {
 void Init(const char* usage, int* argc, char*** argv) {
   gflags::SetUsageMessage(usage);
   CheckFlagsParse(*argc, *argv);
-  gflags::ParseCommandLineFlags(argc, argv, true);
+  gflags::ParseCommandLineNonHelpFlags(argc, argv, true);
+  // Asked-for help is a success; gflags' own handler exits 1 after printing it.
+  std::string help, helpfull;
+  if ((gflags::GetCommandLineOption("help", &help) && help == "true") ||
+      (gflags::GetCommandLineOption("helpfull", &helpfull) && helpfull == "true")) {
+    gflags::ShowUsageWithFlags((*argv)[0]);
+    std::exit(kSuccess);
+  }
+  gflags::HandleCommandLineHelpFlags();
   google::InitGoogleLogging((*argv)[0]);
   FLAGS_logtostderr = true;
   // Every input is a flag: a stray word is a typo (a missing "--"), not something to ignore.

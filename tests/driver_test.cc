@@ -574,7 +574,7 @@ TEST_F(DriverTest, DriverEvaluatesAndVerifiesItsSavedModel) {
             std::string::npos) << r.err;
   r = Run(XTFC_NONLINEAR, "--model=" + model.string());
   EXPECT_EQ(r.code, 1);
-  EXPECT_NE(r.err.find("--model: give --points or --verify_starts"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("--model: give --points, --verify_starts or --export_c"), std::string::npos) << r.err;
   r = Run(XTFC_NONLINEAR, points);
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.err.find("--points/--out: evaluate a saved model"), std::string::npos) << r.err;
@@ -827,8 +827,14 @@ TEST_F(DriverTest, DriverDefaultsFollowTheProblem) {
   }
   // Only the problem's own parameters are this driver's flags.
   const Result pendulum = Run(XTFC_PENDULUM, "--helpfull");
+  EXPECT_EQ(pendulum.code, 0);  // help asked for is not an error
   EXPECT_NE(pendulum.out.find("-mass (Mass m [kg].)"), std::string::npos);
-  const Result integrator = Run(XTFC_DOUBLE_INTEGRATOR, "--helpfull");
+  EXPECT_NE(pendulum.out.find("Usage: xtfc_pendulum"), std::string::npos);
+  // Its defaults are the driver's, also where one follows another (lambda, the limit).
+  EXPECT_NE(pendulum.out.find("default: \"tanh\""), std::string::npos);
+  EXPECT_NE(pendulum.out.find("default: 9.9999999999999997e-29"), std::string::npos);  // 1e-28
+  const Result integrator = Run(XTFC_DOUBLE_INTEGRATOR, "--help");
+  EXPECT_EQ(integrator.code, 0);
   EXPECT_EQ(integrator.out.find("-mass "), std::string::npos);
   EXPECT_NE(integrator.out.find("-state_weight "), std::string::npos);
 }
@@ -915,6 +921,49 @@ TEST_F(DriverTest, ExportWritesTheCPair) {
     EXPECT_EQ(r.code, 1) << bad << "\n" << r.err;
     EXPECT_EQ(r.err.rfind("error: --", 0), 0u) << r.err;
     EXPECT_FALSE(fs::exists(out)) << bad;
+  }
+}
+
+// A driver exports its own problem's saved models as xtfc_export does, a user's too (the chain,
+// which xtfc_export cannot know); the export flags are refused where nothing is exported.
+TEST_F(DriverTest, DriverExportsItsSavedModel) {
+  const std::string model = (dir_ / "nl.json").string();
+  ASSERT_EQ(Run(XTFC_NONLINEAR, "--mc_trajectories=0 --save_model=" + model).code, 0);
+  Result r = Run(XTFC_NONLINEAR, "--model=" + model + " --export_c --prefix=ctl --output_dir=" +
+                                     (dir_ / "a").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  r = Run(XTFC_EXPORT, "--model=" + model + " --prefix=ctl --output_dir=" + (dir_ / "b").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  for (const char* file : {"ctl.h", "ctl.c"}) {
+    EXPECT_FALSE(Slurp(dir_ / "a" / file).empty());
+    EXPECT_EQ(Slurp(dir_ / "a" / file), Slurp(dir_ / "b" / file)) << file;
+  }
+  const std::string chain = (dir_ / "chain.json").string();
+  ASSERT_EQ(Run(XTFC_CHAIN, "--oscillators=2 --hardening=0 --mc_trajectories=0 --save_model=" +
+                                chain).code, 0);
+  r = Run(XTFC_CHAIN, "--model=" + chain + " --export_c --output_dir=" + (dir_ / "c").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(Slurp(dir_ / "c" / "xtfc.h").find("int xtfc_policy(const double x[4], double u[1]"),
+            std::string::npos);
+  EXPECT_NE(Slurp(dir_ / "c" / "xtfc.h").find("problem chain, 4 states"), std::string::npos);
+  const struct {
+    std::string binary, args, expect;
+  } cases[] = {
+      {XTFC_NONLINEAR, "--export_c --output_dir=" + (dir_ / "d").string(), "--export_c: exports"},
+      {XTFC_NONLINEAR, "--prefix=p --mc_trajectories=0", "--prefix: exports a saved model"},
+      {XTFC_NONLINEAR, "--model=" + model + " --export_c", "--output_dir: required"},
+      {XTFC_NONLINEAR, "--model=" + model + " --export_c --verify_starts=3 --output_dir=" +
+                           (dir_ / "d").string(), "--export_c: exports the model"},
+      {XTFC_NONLINEAR, "--model=" + model + " --export_c --prefix=9 --output_dir=" +
+                           (dir_ / "d").string(), "--prefix"},
+      {XTFC_EVAL, "--model=" + model + " --points=x.csv --export_c", "--export_c: exports"},
+      {XTFC_VERIFY, "--model=" + model + " --prefix=p", "--prefix: exports"},
+  };
+  for (const auto& c : cases) {
+    r = Run(c.binary, c.args);
+    EXPECT_EQ(r.code, 1) << c.args << ": " << r.err;
+    EXPECT_EQ(r.err.rfind("error: " + c.expect, 0), 0u) << c.args << ": " << r.err;
+    EXPECT_FALSE(fs::exists(dir_ / "d")) << c.args;
   }
 }
 

@@ -404,8 +404,36 @@ struct SavedModelFlags {
   std::string points;
   std::string out;
   std::string save_model;  // --save_model, which a run on a saved model refuses
+  bool export_c = false;   // --export_c: write the model as C99 (ExportSavedModel)
 };
 SavedModelFlags GetSavedModelFlags();
+
+// --prefix and --input_matrix as export options, with --output_dir required; false with
+// "--flag: reason".
+bool ExportOptionsFromFlags(CExportOptions* options, std::string* error);
+// Without a saved model the export flags would be silently ignored: false with "--flag: ..." for
+// the first one given.
+bool RejectExportFlags(std::string* error);
+// Writes code's pair to --output_dir/<prefix>.{h,c} (both or neither) and says so under title.
+int WriteExport(const CExport& code, const CExportOptions& options, const std::string& title,
+                int num_hidden);
+
+// A saved model of problem as a dependency-free C99 controller under --output_dir (ExportC, with
+// --prefix and --input_matrix); its exit code.
+template <typename Problem>
+int ExportSavedModel(const Problem& problem, const SavedModel& saved, const std::string& title) {
+  std::string error;
+  CExportOptions options;
+  if (!ExportOptionsFromFlags(&options, &error)) return Fail(error);
+  options.description = "problem " + saved.problem + ", " +
+                        std::to_string(Problem::kNumStates) + " states";
+  CExport code;
+  if (!ExportC(problem, saved.model, saved.training_lower, saved.training_upper, options, &code,
+               &error)) {
+    return Fail((error.rfind("input_matrix", 0) == 0 ? "--" : "--model: ") + error);
+  }
+  return WriteExport(code, options, title, saved.model.num_hidden());
+}
 
 // Beside --model a training flag (one of this layer's, other than the shared problem parameters
 // and those that act on a saved model: --model, --points, --out, --output_dir, --seed,
@@ -570,7 +598,9 @@ struct ProblemCli {
 //   - --model=M --points=P [--out=O]: V, grad V and u of a saved model of this problem at each
 //     state of P (EvaluateModel);
 //   - --model=M --verify_starts=N: the saved model against trajectory optimisation at N starts
-//     spread over its domain (ReportVerification).
+//     spread over its domain (ReportVerification);
+//   - --model=M --export_c --output_dir=D [--prefix=P --input_matrix=auto]: the saved model as a
+//     dependency-free C99 controller, D/P.h and D/P.c (ExportSavedModel), as xtfc_export writes.
 // Returns the exit code (see ExitCode).
 //
 //   int main(int argc, char** argv) { return xtfc::cli::Main<MyProblem>(argc, argv); }
@@ -585,7 +615,8 @@ int Main(int argc, char** argv, ProblemCli<Problem> cli = {}) {
   if (cli.usage.empty()) {
     cli.usage = "Learns the optimal feedback controller of the " + cli.name +
                 " problem from the HJB equation with X-TFC and Ceres.\nUsage: " + argv[0] +
-                " [flags] | --model=M --points=P [--out=O] | --model=M --verify_starts=N";
+                " [flags] | --model=M --points=P [--out=O] | --model=M --verify_starts=N | "
+                "--model=M --export_c --output_dir=D";
   }
   Problem problem;  // its defaults, then the command line's or the model file's parameters
   std::vector<std::string> parameters = SharedProblemParameters();
@@ -607,6 +638,7 @@ int Main(int argc, char** argv, ProblemCli<Problem> cli = {}) {
     if (!flags.points.empty() || !flags.out.empty()) {
       return Fail("--points/--out: evaluate a saved model, given with --model");
     }
+    if (!RejectExportFlags(&error)) return Fail(error);
     if (!ProblemFromFlags(&problem, &error) || (cli.build && !cli.build(&problem, &error))) {
       return Fail(error);
     }
@@ -632,6 +664,14 @@ int Main(int argc, char** argv, ProblemCli<Problem> cli = {}) {
   if (!ProblemFromSavedModel(saved, cli.tolerate, cli.build, &problem, &error)) {
     return Fail(error);
   }
+  if (flags.export_c) {
+    if (!flags.points.empty() || FlagGiven("verify_starts")) {
+      return Fail("--export_c: exports the model; evaluate (--points) or verify "
+                  "(--verify_starts) it in another run");
+    }
+    return ExportSavedModel(problem, saved, cli.name + " --export_c");
+  }
+  if (!RejectExportFlags(&error)) return Fail(error);
   if (!flags.points.empty()) return EvaluateModel(problem, saved, flags.points, flags.out);
   VerificationOptions options;
   PointMatrix starts;
@@ -639,7 +679,7 @@ int Main(int argc, char** argv, ProblemCli<Problem> cli = {}) {
                              &error)) {
     return Fail(error);
   }
-  if (starts.rows() == 0) return Fail("--model: give --points or --verify_starts");
+  if (starts.rows() == 0) return Fail("--model: give --points, --verify_starts or --export_c");
   if (!PrepareOutputs(&error)) return Fail(error);
   WarnOutsideTrainingBox(saved, starts);
   const VerificationReport report = Verify(problem, saved.model, starts, options);

@@ -48,7 +48,7 @@ run(${driver} --model=${WORK_DIR}/run/model.json --verify_starts=4
 expect_file(${WORK_DIR}/verified/verification.csv)
 expect_file(${WORK_DIR}/verified/verification.json)
 run_fails(1 "error: --mass: unknown flag" ${driver} --mass=2)
-run_fails(1 "--model: give --points or --verify_starts" ${driver}
+run_fails(1 "--model: give --points, --verify_starts or --export_c" ${driver}
           --model=${WORK_DIR}/run/model.json)
 file(READ ${WORK_DIR}/run/model.json saved)
 string(REPLACE "\"oscillator\"" "\"pendulum\"" saved "${saved}")
