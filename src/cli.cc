@@ -144,6 +144,8 @@ DEFINE_double(rollout_weight, kDefaults.rollouts.weight,
               "Weight of the rollout values' relative errors against the HJB residual.");
 DEFINE_int32(rollout_intervals, kDefaults.rollouts.intervals,
              "RK4 intervals of each rollout over 20 LQR time constants (each cut in two).");
+DEFINE_int32(region_threads, kDefaults.region.num_threads,
+             "Threads for the training region's closed-loop runs (results do not depend on it).");
 DEFINE_int32(rollout_threads, kDefaults.rollouts.num_threads,
              "Threads for the rollouts (results do not depend on it).");
 // Verification against trajectory optimisation.
@@ -1165,6 +1167,7 @@ bool OptionsFromFlags(int num_states, SolverOptions* options, std::string* error
   options->region.rounds = FLAGS_region_rounds;
   options->region.starts = FLAGS_region_starts;
   options->region.point_share = FLAGS_region_point_share;
+  options->region.num_threads = FLAGS_region_threads;
   options->rollouts.starts = FLAGS_rollout_starts;
   options->rollouts.rounds = FLAGS_rollout_rounds;
   options->rollouts.weight = FLAGS_rollout_weight;

@@ -71,6 +71,25 @@ TEST(TrainingRegion, GrowsAlongTrajectoriesThatLeave) {
   ASSERT_TRUE(Solve(problem, options, &model, &summary)) << summary.message;
   EXPECT_EQ(summary.region_rounds, 1);
   EXPECT_GT(summary.region_states_outside, 0);  // and it says the loop leaves the box
+
+  // The runs split over threads give the same tube, point for point.
+  TrainingRegionOptions one, three;
+  one.num_threads = 1;
+  three.num_threads = 3;
+  const TrajectoryTube a = SampleTrajectoryTube(problem, model, problem.domain.lower,
+                                                problem.domain.upper, one, 200, 5);
+  const TrajectoryTube b = SampleTrajectoryTube(problem, model, problem.domain.lower,
+                                                problem.domain.upper, three, 200, 5);
+  EXPECT_GT(a.states_outside, 0);
+  EXPECT_EQ(a.states_outside, b.states_outside);
+  EXPECT_EQ(a.points, b.points);
+  EXPECT_EQ(a.median_gap, b.median_gap);
+  EXPECT_EQ(a.max_gap, b.max_gap);
+  EXPECT_EQ(a.upper, b.upper);
+  one.num_threads = 0;
+  std::string error;
+  EXPECT_FALSE(one.IsValid(&error));
+  EXPECT_EQ(error, "region_threads must be in [1, 1024], got 0");
 }
 
 // Under the hard (clipped) limit the domain's fit (200 features, lambda = 0) loses closed-loop

@@ -22,9 +22,11 @@
 #define XTFC_TRAINING_REGION_H_
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "Eigen/Core"
@@ -62,6 +64,8 @@ struct TrainingRegionOptions {
   // A closed loop that leaves max_growth times the domain's half widths (around its centre) is
   // treated as diverged and adds nothing beyond that.
   double max_growth = 3;
+  // Closed-loop runs simulated at once; the result does not depend on it.
+  int num_threads = 2;
 
   bool IsValid(std::string* error) const;
 };
@@ -92,7 +96,9 @@ PointMatrix JitterAround(const std::vector<double>& states, int num_states, int 
 
 // Simulates the model's closed loop from the domain's boundary over 10 time constants of the LQR
 // closed loop (fixed-step RK4 on a geometric mesh) and samples count points around the states it
-// visits outside [lower, upper]. Without an LQR solution (no time scale) nothing is sampled.
+// visits outside [lower, upper]. Without an LQR solution (no time scale) nothing is sampled. The
+// runs are split over options.num_threads and read in start order, so the result does not depend
+// on it.
 //
 // The starts lie on the boundary of [lower, upper]; "outside" means outside [region_lower,
 // region_upper] (the same box unless given: the training box, to check that it covers them).
@@ -120,10 +126,24 @@ TrajectoryTube SampleTrajectoryTube(const Problem& problem, const ValueModel& mo
   // Divergence is judged against the starts' box, being outside against the region's.
   const Eigen::VectorXd centre = 0.5 * (lower + upper);
   const Eigen::VectorXd half = 0.5 * (upper - lower);
+  const int count_starts = static_cast<int>(starts.rows());
+  std::vector<Trajectory> runs(count_starts);
+  std::atomic<int> next{0};
+  auto worker = [&]() {
+    for (int s = next++; s < count_starts; s = next++) {
+      runs[s] = SimulateOnMesh(problem, control, starts.row(s).data(), mesh, 2);
+    }
+  };
+  const int threads = std::max(1, std::min(options.num_threads, count_starts));
+  std::vector<std::thread> pool;
+  for (int i = 1; i < threads; ++i) pool.emplace_back(worker);
+  worker();
+  for (std::thread& thread : pool) thread.join();
+
   std::vector<double> outside;
   std::vector<double> gaps;
-  for (int s = 0; s < starts.rows(); ++s) {
-    const Trajectory run = SimulateOnMesh(problem, control, starts.row(s).data(), mesh, 2);
+  for (int s = 0; s < count_starts; ++s) {
+    const Trajectory& run = runs[s];
     ++tube.trajectories;
     bool diverged = !run.completed;
     for (size_t k = 0; k < run.t.size(); ++k) {
