@@ -4,6 +4,8 @@
 
 #include <cmath>
 
+#include "xtfc/assessment.h"
+
 #include "tests/test_problems.h"
 
 namespace xtfc {
@@ -113,6 +115,58 @@ TEST(VerificationOptions, RejectsBadValues) {
   o = VerificationOptions();
   o.optimizer.tolerance = 2;
   EXPECT_FALSE(o.IsValid(&error));
+}
+
+// Assess() is its parts, run once: the same numbers as Validate, CheckStability, RunMonteCarlo,
+// SublevelSet and Verify called one by one, on a solved Problem 2 (exact V*), where each is also
+// right.
+TEST(Assess, IsItsPartsAndJudgesASolvedProblem) {
+  const Nonlinear problem;
+  ValueModel model;
+  SolverSummary summary;
+  ASSERT_TRUE(Solve(problem, SolverOptions(), &model, &summary)) << summary.message;
+  AssessmentOptions options;
+  options.closed_loop_starts = SpreadPoints(problem.domain.lower, problem.domain.upper, 3, 4);
+  options.simulation.horizon = 10;
+  options.verify_starts = SpreadPoints(problem.domain.lower, problem.domain.upper, 2, 5);
+  const Assessment a = Assess(problem, model, options);
+
+  const PointMatrix points = ValidationPoints(problem.domain.lower, problem.domain.upper, 1);
+  EXPECT_EQ(a.validation_points, points);
+  Eigen::MatrixXd values;
+  const ValidationReport v = Validate(problem, model, points, &values);
+  EXPECT_EQ(a.validation.max_abs_value_error, v.max_abs_value_error);
+  EXPECT_EQ(a.validation.max_abs_residual, v.max_abs_residual);
+  EXPECT_EQ(a.validation_values, values);
+  EXPECT_GT(a.state_cost_rms, 0);
+  EXPECT_EQ(a.stability.stabilising, CheckStability(problem, model).stabilising);
+  const MonteCarloResult loop =
+      RunMonteCarlo(problem, model, options.closed_loop_starts, options.simulation);
+  EXPECT_EQ(a.closed_loop.report.trajectories, 3);
+  EXPECT_EQ(a.closed_loop.report.median_cost_gap, loop.report.median_cost_gap);
+  const SublevelReport sublevel =
+      SublevelSet(problem, model, problem.domain.lower, problem.domain.upper, points);
+  EXPECT_EQ(a.sublevel.level, sublevel.level);
+  EXPECT_EQ(a.sublevel.not_decreasing, 0);
+  const VerificationReport verified =
+      Verify(problem, model, options.verify_starts, options.verification);
+  EXPECT_EQ(a.verification.summary.verified, 2);
+  EXPECT_EQ(a.verification.summary.max_value_error, verified.summary.max_value_error);
+
+  // And the model is right by each check.
+  EXPECT_LE(a.validation.max_abs_value_error / a.validation.max_abs_exact_value, 1e-6);
+  EXPECT_TRUE(a.stability.stabilising);
+  EXPECT_EQ(a.closed_loop.report.converged_fraction, 1.0);
+  EXPECT_LE(a.verification.summary.max_value_error, 1e-6);
+
+  // Without starts nothing is simulated or verified; without the sublevel set it is not sought.
+  AssessmentOptions bare;
+  bare.sublevel_set = false;
+  const Assessment b = Assess(problem, model, bare);
+  EXPECT_EQ(b.closed_loop.report.trajectories, 0);
+  EXPECT_EQ(b.verification.summary.starts, 0);
+  EXPECT_EQ(b.sublevel.domain_points, 0);
+  EXPECT_EQ(b.validation.max_abs_value_error, v.max_abs_value_error);
 }
 
 }  // namespace

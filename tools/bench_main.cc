@@ -143,9 +143,11 @@ Measurement Measure() {
     m.error = summary.message;
     return m;
   }
-  const PointMatrix points =
-      ValidationPoints(problem.domain.lower, problem.domain.upper, options.model.seed);
-  const ValidationReport v = Validate(problem, model, points);
+  // The drivers' assessment without its simulations (the bench reports accuracy, not the loop).
+  AssessmentOptions assess;
+  assess.seed = options.model.seed;
+  assess.sublevel_set = false;
+  const ValidationReport v = Assess(problem, model, assess).validation;
   m.ok = true;
   m.problem = FLAGS_problem;
   m.options = OptionColumns(options);

@@ -42,6 +42,7 @@
 #include "Eigen/Core"
 #include "gflags/gflags.h"
 #include "glog/logging.h"
+#include "xtfc/assessment.h"
 #include "xtfc/xtfc.h"
 
 namespace xtfc::cli {
@@ -366,27 +367,21 @@ int Run(const std::string& name, const Problem& problem) {
     std::cerr << "error: " << record.summary.message << "\n";
     return kSolveFailed;
   }
-  record.validation_points = ValidationPoints(record.domain_lower, record.domain_upper,
-                                              record.options.model.seed);
-  record.validation =
-      Validate(problem, record.model, record.validation_points, &record.validation_values);
-  double sum = 0;
-  for (int i = 0; i < record.validation_points.rows(); ++i) {
-    const double r = problem.StateCost(record.validation_points.row(i).data());
-    sum += r * r;
-  }
-  record.validation_state_cost_rms =
-      std::sqrt(sum / std::max<Eigen::Index>(1, record.validation_points.rows()));
-  record.stability = CheckStability(problem, record.model);
-  record.closed_loop = RunMonteCarlo(problem, record.model, record.starts, record.simulation);
-  // Inside the domain: the training box of a trajectory region also holds corners no collocation
-  // point reached, where V extrapolates.
-  record.sublevel = SublevelSet(problem, record.model, record.domain_lower, record.domain_upper,
-                                record.validation_points);
-  if (record.verify_starts.rows() > 0) {
-    record.verification =
-        Verify(problem, record.model, record.verify_starts, record.verify_options);
-  }
+  AssessmentOptions assess;
+  assess.seed = record.options.model.seed;
+  assess.closed_loop_starts = record.starts;
+  assess.simulation = record.simulation;
+  assess.verify_starts = record.verify_starts;
+  assess.verification = record.verify_options;
+  Assessment a = Assess(problem, record.model, assess);
+  record.validation_points = std::move(a.validation_points);
+  record.validation = a.validation;
+  record.validation_values = std::move(a.validation_values);
+  record.validation_state_cost_rms = a.state_cost_rms;
+  record.stability = a.stability;
+  record.closed_loop = std::move(a.closed_loop);
+  record.sublevel = a.sublevel;
+  record.verification = std::move(a.verification);
   return Report(record);
 }
 

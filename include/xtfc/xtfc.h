@@ -20,11 +20,13 @@
 //   trajectory_optimization.h  the optimal cost from one start, by multiple shooting
 //   verification.h the learned V and closed loop against trajectory optimisation
 //   validation.h   errors against exact solutions, HJB residual, stability, sublevel sets
+//   assessment.h   all of a trained model's checks in one call (Assess)
 
 #ifndef XTFC_XTFC_H_
 #define XTFC_XTFC_H_
 
 #include "xtfc/activation.h"
+#include "xtfc/assessment.h"
 #include "xtfc/c_export.h"
 #include "xtfc/control.h"
 #include "xtfc/folded_value.h"
