@@ -234,7 +234,7 @@ using ToleratedParameter = std::function<bool(const std::string& name, const std
 // problem (from its defaults) with values applied: its declared parameters through their
 // declaration, then the shared ones. An empty value is one not given. Any other name is an
 // error unless tolerate accepts it: a model file sets nothing but its problem's parameters.
-// Errors: "'name' is not a parameter of the <problem_name> problem", "name: reason".
+// Errors: "'name' is not a parameter of the <problem_name> problem", "--name: reason".
 template <typename Problem>
 bool ProblemFromParameterValues(const std::map<std::string, std::string>& values,
                                 const std::string& problem_name,
