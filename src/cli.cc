@@ -276,7 +276,7 @@ nlohmann::json Settings() {
 }
 
 nlohmann::json ClosedLoopJson(const RunRecord& r) {
-  const ClosedLoopReport& c = r.closed_loop.report;
+  const ClosedLoopReport& c = r.assessment.closed_loop.report;
   return {{"trajectories", c.trajectories},
           {"horizon", r.simulation.horizon},
           {"convergence_tolerance", r.simulation.convergence_tolerance},
@@ -317,10 +317,10 @@ Verdict Judge(const RunRecord& r) {
     (out << ... << parts);
     return out.str();
   };
-  if (!r.stability.stabilising) {
-    add(kNotStabilising, "not the stabilising solution of the HJB: " + r.stability.message);
+  if (!r.assessment.stability.stabilising) {
+    add(kNotStabilising, "not the stabilising solution of the HJB: " + r.assessment.stability.message);
   }
-  const ClosedLoopReport& c = r.closed_loop.report;
+  const ClosedLoopReport& c = r.assessment.closed_loop.report;
   if (c.trajectories > 0 && !(c.median_cost_gap <= FLAGS_cost_gap_tolerance)) {
     add(kClosedLoopContradicts,
         text("the closed loop contradicts V: median |J - V| / V = ", c.median_cost_gap, " over ",
@@ -331,7 +331,7 @@ Verdict Judge(const RunRecord& r) {
         text("the learned closed loop does worse than the limited LQR controller from ",
              c.worse_than_lqr, " of ", c.trajectories, " starts"));
   }
-  const VerificationSummary& f = r.verification.summary;
+  const VerificationSummary& f = r.assessment.verification.summary;
   if (f.starts > 0) {
     if (f.verified > 0 && !(f.median_value_error <= FLAGS_cost_gap_tolerance)) {
       add(kClosedLoopContradicts,
@@ -345,7 +345,7 @@ Verdict Judge(const RunRecord& r) {
                " starts"));
     }
   }
-  v.fit_ratio = r.validation.rms_residual / std::max(r.validation_state_cost_rms, 1e-300);
+  v.fit_ratio = r.assessment.validation.rms_residual / std::max(r.assessment.state_cost_rms, 1e-300);
   if (!(v.fit_ratio <= FLAGS_fit_tolerance)) {
     add(kLooseFit, text("loose fit: the rms HJB residual is ", v.fit_ratio,
                         " of the rms running cost on the validation points (--fit_tolerance=",
@@ -418,7 +418,7 @@ nlohmann::json RolloutJson(const SolverSummary& s) {
 
 std::string SummaryJson(const RunRecord& r) {
   const SolverSummary& s = r.summary;
-  const ValidationReport& v = r.validation;
+  const ValidationReport& v = r.assessment.validation;
   nlohmann::json j;
   j["problem"] = r.problem;
   j["num_states"] = r.num_states;
@@ -469,7 +469,7 @@ std::string SummaryJson(const RunRecord& r) {
       {"rms_value_error", NumberOrNull(v.has_exact_value, v.rms_value_error)},
       {"max_abs_control_error", NumberOrNull(v.has_exact_control, v.max_abs_control_error)},
       {"max_abs_exact_value", NumberOrNull(v.has_exact_value, v.max_abs_exact_value)}};
-  const StabilityReport& st = r.stability;
+  const StabilityReport& st = r.assessment.stability;
   nlohmann::json eigenvalues = nlohmann::json::array();
   for (int i = 0; i < st.eigenvalues.size(); ++i) {
     eigenvalues.push_back({st.eigenvalues[i].real(), st.eigenvalues[i].imag()});
@@ -484,12 +484,12 @@ std::string SummaryJson(const RunRecord& r) {
   j["closed_loop"] = ClosedLoopJson(r);
   j["training_region"] = RegionJson(r);
   j["rollouts"] = RolloutJson(r.summary);
-  j["sublevel_set"] = {{"level", NumberOrNull(true, r.sublevel.level)},
-                       {"domain_points", r.sublevel.domain_points},
-                       {"domain_fraction", r.sublevel.domain_fraction},
-                       {"not_decreasing", r.sublevel.not_decreasing}};
+  j["sublevel_set"] = {{"level", NumberOrNull(true, r.assessment.sublevel.level)},
+                       {"domain_points", r.assessment.sublevel.domain_points},
+                       {"domain_fraction", r.assessment.sublevel.domain_fraction},
+                       {"not_decreasing", r.assessment.sublevel.not_decreasing}};
   if (r.verify_starts.rows() > 0) {
-    j["verification"] = VerificationJson(r.verification, r.verify_options);
+    j["verification"] = VerificationJson(r.assessment.verification, r.verify_options);
   }
   const Verdict verdict = Judge(r);
   j["verdict"] = {{"exit_code", verdict.code},
@@ -505,8 +505,8 @@ std::string TrajectoriesCsv(const RunRecord& r) {
   for (int k = 0; k < r.num_controls; ++k) out << ",u" << k + 1;
   out << ",cost,policy\n";
   const std::pair<const char*, const std::vector<Trajectory>*> policies[] = {
-      {"xtfc", &r.closed_loop.learned}, {"lqr", &r.closed_loop.lqr},
-      {"exact", &r.closed_loop.exact}};
+      {"xtfc", &r.assessment.closed_loop.learned}, {"lqr", &r.assessment.closed_loop.lqr},
+      {"exact", &r.assessment.closed_loop.exact}};
   for (const auto& [name, trajectories] : policies) {
     for (size_t id = 0; id < trajectories->size(); ++id) {
       const Trajectory& t = (*trajectories)[id];
@@ -537,10 +537,10 @@ std::string ValueGridCsv(const RunRecord& r) {
   out << std::setprecision(17);
   for (int i = 0; i < r.num_states; ++i) out << "x" << i + 1 << ",";
   out << "V,V_exact,abs_error,residual\n";
-  for (int p = 0; p < r.validation_points.rows(); ++p) {
-    for (int i = 0; i < r.num_states; ++i) out << r.validation_points(p, i) << ",";
+  for (int p = 0; p < r.assessment.validation_points.rows(); ++p) {
+    for (int i = 0; i < r.num_states; ++i) out << r.assessment.validation_points(p, i) << ",";
     for (int c = 0; c < 4; ++c) {
-      const double value = r.validation_values(p, c);
+      const double value = r.assessment.validation_values(p, c);
       if (std::isfinite(value)) out << value;
       out << (c == 3 ? "\n" : ",");
     }
@@ -1405,8 +1405,8 @@ bool PrepareOutputs(std::string* error) {
 
 int Report(const RunRecord& r) {
   const SolverSummary& s = r.summary;
-  const ValidationReport& v = r.validation;
-  const StabilityReport& st = r.stability;
+  const ValidationReport& v = r.assessment.validation;
+  const StabilityReport& st = r.assessment.stability;
   const SolverOptions& o = r.options;
   std::ostringstream out;
   out << std::setprecision(3);
@@ -1453,7 +1453,7 @@ int Report(const RunRecord& r) {
   out << "  closed loop at 0   max Re(eig) " << st.max_real_part;
   if (st.lqr_available) out << ", |Hess V/2 - P_lqr|/|P| " << st.hessian_mismatch;
   out << ": " << (st.stabilising ? "stabilising" : "NOT stabilising") << "\n";
-  const ClosedLoopReport& c = r.closed_loop.report;
+  const ClosedLoopReport& c = r.assessment.closed_loop.report;
   if (c.trajectories > 0) {
     out << "closed loop from " << c.trajectories << " starts over " << r.simulation.horizon
         << " s\n"
@@ -1487,13 +1487,13 @@ int Report(const RunRecord& r) {
         << s.rollout_max_gap << "\n";
     if (!s.rollout_note.empty()) out << "  note               " << s.rollout_note << "\n";
   }
-  out << "sublevel set         V <= " << r.sublevel.level << " inside the domain: "
-      << 100 * r.sublevel.domain_fraction << "% of it";
-  if (r.sublevel.not_decreasing > 0) {
-    out << " (V does not decrease at " << r.sublevel.not_decreasing << " of its points)";
+  out << "sublevel set         V <= " << r.assessment.sublevel.level << " inside the domain: "
+      << 100 * r.assessment.sublevel.domain_fraction << "% of it";
+  if (r.assessment.sublevel.not_decreasing > 0) {
+    out << " (V does not decrease at " << r.assessment.sublevel.not_decreasing << " of its points)";
   }
   out << "\n";
-  const VerificationSummary& f = r.verification.summary;
+  const VerificationSummary& f = r.assessment.verification.summary;
   if (f.starts > 0) {
     out << "verification against trajectory optimisation, " << f.starts << " starts, "
         << f.seconds << " s\n"
@@ -1527,11 +1527,11 @@ int Report(const RunRecord& r) {
         {dir + "summary.json", SummaryJson(r)},
         {dir + "loss_history.csv", LossHistoryCsv(s)},
         {dir + "value_grid.csv", ValueGridCsv(r)}};
-    if (r.closed_loop.report.trajectories > 0) {
+    if (r.assessment.closed_loop.report.trajectories > 0) {
       files.push_back({dir + "trajectories.csv", TrajectoriesCsv(r)});
     }
     if (r.verify_starts.rows() > 0) {
-      files.push_back({dir + "verification.csv", VerificationCsv(r.verification, r.num_states)});
+      files.push_back({dir + "verification.csv", VerificationCsv(r.assessment.verification, r.num_states)});
     }
     if (!WriteAll(files, &error)) return Fail("--output_dir: " + error);
     std::cout << "wrote " << files.size() << " files to " << dir << "\n";

@@ -129,6 +129,11 @@ bool ApplySetting(const std::string& setting, std::string* error) {
   return true;
 }
 
+// 0 for no values (a run without Ceres iterations).
+double Median(std::vector<double> values) {
+  return values.empty() ? 0 : internal::Median(values);
+}
+
 template <typename Problem>
 Measurement Measure() {
   Measurement m;
@@ -161,8 +166,8 @@ Measurement Measure() {
     seconds.push_back(summary.ceres.iterations[k].iteration_time_in_seconds);
     linear.push_back(summary.ceres.iterations[k].linear_solver_iterations);
   }
-  m.per_iteration = seconds.empty() ? 0 : internal::Median(seconds);
-  m.linear_iterations = linear.empty() ? 0 : internal::Median(linear);
+  m.per_iteration = Median(seconds);
+  m.linear_iterations = Median(linear);
   m.relative_value_error = v.has_exact_value;
   m.accuracy = v.has_exact_value ? v.max_abs_value_error / v.max_abs_exact_value
                                  : v.max_abs_residual;
@@ -229,10 +234,6 @@ std::vector<std::string> SettingFlags(const std::string& setting) {
     if (!item.empty()) flags.push_back(item.rfind("--", 0) == 0 ? item : "--" + item);
   }
   return flags;
-}
-
-double Median(std::vector<double> values) {
-  return values.empty() ? 0 : internal::Median(values);
 }
 
 // Reads what a driver's run wrote to dir into m; false with m.error.

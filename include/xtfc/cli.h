@@ -303,18 +303,11 @@ struct RunRecord {
   SimulationOptions simulation;
   SolverSummary summary;
   ValueModel model;
-  ValidationReport validation;
-  StabilityReport stability;
-  PointMatrix validation_points;
-  Eigen::MatrixXd validation_values;  // Validate()'s per-point columns
-  PointMatrix starts;                 // closed-loop starts: --x0, then the Monte Carlo ones
-  MonteCarloResult closed_loop;
-  SublevelReport sublevel;            // inside the domain, judged on validation_points
-  double validation_state_cost_rms = 0;  // rms r(x) on validation_points: the residual's scale
+  PointMatrix starts;  // closed-loop starts: --x0, then the Monte Carlo ones
   // Against trajectory optimisation (--verify_starts > 0).
   VerificationOptions verify_options;
   PointMatrix verify_starts;
-  VerificationReport verification;
+  Assessment assessment;  // Assess() from these starts
 };
 
 // The value of --name (or -name, or "--name value") on the command line, its last occurrence,
@@ -373,15 +366,7 @@ int Run(const std::string& name, const Problem& problem) {
   assess.simulation = record.simulation;
   assess.verify_starts = record.verify_starts;
   assess.verification = record.verify_options;
-  Assessment a = Assess(problem, record.model, assess);
-  record.validation_points = std::move(a.validation_points);
-  record.validation = a.validation;
-  record.validation_values = std::move(a.validation_values);
-  record.validation_state_cost_rms = a.state_cost_rms;
-  record.stability = a.stability;
-  record.closed_loop = std::move(a.closed_loop);
-  record.sublevel = a.sublevel;
-  record.verification = std::move(a.verification);
+  record.assessment = Assess(problem, record.model, assess);
   return Report(record);
 }
 
