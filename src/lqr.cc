@@ -94,6 +94,12 @@ LqrResult SolveLqr(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, const Eig
     result.message = "the Riccati solution does not stabilise A - B K";
     return result;
   }
+  // U = diag(sqrt(eig)) V^T: P may be only semi-definite, where Cholesky would fail.
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(p);
+  result.p_root = eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal() *
+                  eig.eigenvectors().transpose();
+  result.slowest_rate = result.eigenvalues.real().cwiseAbs().minCoeff();
+  result.closed_loop_norm = (a - b * result.k).operatorNorm();
   result.success = true;
   return result;
 }

@@ -100,29 +100,5 @@ ceres::LinearSolverType ShootingLinearSolver() {
   return ceres::SPARSE_NORMAL_CHOLESKY;
 }
 
-LqrTerminal TerminalFromLqr(const Linearization& lin) {
-  LqrTerminal out;
-  const LqrResult lqr = SolveLqr(lin.a, lin.b, lin.q, lin.r);
-  if (!lqr.success) {
-    out.message = lqr.message;
-    return out;
-  }
-  out.p = 0.5 * (lqr.p + lqr.p.transpose());
-  out.k = lqr.k;
-  // U = diag(sqrt(eig)) V^T: P may be only semi-definite, where Cholesky would fail.
-  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(out.p);
-  out.p_root = eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal() *
-               eig.eigenvectors().transpose();
-  const Eigen::MatrixXd closed = lin.a - lin.b * lqr.k;
-  out.slowest_rate = lqr.eigenvalues.real().cwiseAbs().minCoeff();
-  out.closed_loop_norm = closed.operatorNorm();
-  if (!(out.slowest_rate > 0)) {
-    out.message = "the LQR closed loop is not asymptotically stable";
-    return out;
-  }
-  out.success = true;
-  return out;
-}
-
 }  // namespace internal
 }  // namespace xtfc

@@ -169,5 +169,40 @@ TEST(Assess, IsItsPartsAndJudgesASolvedProblem) {
   EXPECT_EQ(b.validation.max_abs_value_error, v.max_abs_value_error);
 }
 
+// A run solves the LQR once: Solve's summary carries the problem's, and the checks given it
+// agree with the checks that solve their own, and use the one given rather than solving again.
+TEST(Assess, UsesTheRunsLqr) {
+  const Nonlinear problem;
+  ValueModel model;
+  SolverSummary summary;
+  ASSERT_TRUE(Solve(problem, SolverOptions(), &model, &summary)) << summary.message;
+  const LqrResult own = SolveLqr(problem);
+  ASSERT_TRUE(summary.lqr.success) << summary.lqr.message;
+  EXPECT_EQ(summary.lqr.p, own.p);
+  EXPECT_EQ(summary.lqr.p_root, own.p_root);
+  EXPECT_GT(summary.lqr.slowest_rate, 0);
+
+  AssessmentOptions options;
+  options.closed_loop_starts = SpreadPoints(problem.domain.lower, problem.domain.upper, 2, 4);
+  options.simulation.horizon = 10;
+  options.verify_starts = SpreadPoints(problem.domain.lower, problem.domain.upper, 2, 5);
+  options.sublevel_set = false;
+  const Assessment solved_here = Assess(problem, model, options);
+  const Assessment given = Assess(problem, model, options, &summary.lqr);
+  EXPECT_EQ(given.stability.hessian_mismatch, solved_here.stability.hessian_mismatch);
+  EXPECT_EQ(given.closed_loop.report.mean_cost_ratio_vs_lqr,
+            solved_here.closed_loop.report.mean_cost_ratio_vs_lqr);
+  EXPECT_EQ(given.verification.summary.max_value_error,
+            solved_here.verification.summary.max_value_error);
+
+  LqrResult none;
+  none.message = "withheld by the test";
+  const Assessment without = Assess(problem, model, options, &none);
+  EXPECT_FALSE(without.stability.lqr_available);
+  EXPECT_EQ(without.closed_loop.lqr.size(), 0u);
+  EXPECT_EQ(without.verification.summary.verified, 0);
+  EXPECT_EQ(without.verification.starts[0].optimizer_message, "LQR: withheld by the test");
+}
+
 }  // namespace
 }  // namespace xtfc

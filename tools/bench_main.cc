@@ -152,7 +152,7 @@ Measurement Measure() {
   AssessmentOptions assess;
   assess.seed = options.model.seed;
   assess.sublevel_set = false;
-  const ValidationReport v = Assess(problem, model, assess).validation;
+  const ValidationReport v = Assess(problem, model, assess, &summary.lqr).validation;
   m.ok = true;
   m.problem = FLAGS_problem;
   m.options = OptionColumns(options);

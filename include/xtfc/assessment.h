@@ -55,9 +55,13 @@ struct Assessment {
   VerificationReport verification;
 };
 
+// lqr, if given, is the problem's (a run's SolverSummary::lqr), which is otherwise solved here
+// once for every check.
 template <typename Problem>
 Assessment Assess(const Problem& problem, const ValueModel& model,
-                  const AssessmentOptions& options) {
+                  const AssessmentOptions& options, const LqrResult* given_lqr = nullptr) {
+  LqrResult solved;
+  const LqrResult& lqr = internal::GivenOrSolvedLqr(problem, given_lqr, &solved);
   const Eigen::VectorXd lower = problem.domain.lower, upper = problem.domain.upper;
   Assessment a;
   a.validation_points = options.validation_points.rows() > 0
@@ -71,15 +75,16 @@ Assessment Assess(const Problem& problem, const ValueModel& model,
   }
   a.state_cost_rms =
       std::sqrt(sum / std::max<Eigen::Index>(1, a.validation_points.rows()));
-  a.stability = CheckStability(problem, model);
-  a.closed_loop = RunMonteCarlo(problem, model, options.closed_loop_starts, options.simulation);
+  a.stability = CheckStability(problem, model, &lqr);
+  a.closed_loop =
+      RunMonteCarlo(problem, model, options.closed_loop_starts, options.simulation, &lqr);
   // Inside the domain: the training box of a trajectory region also holds corners no collocation
   // point reached, where V extrapolates.
   if (options.sublevel_set) {
     a.sublevel = SublevelSet(problem, model, lower, upper, a.validation_points);
   }
   if (options.verify_starts.rows() > 0) {
-    a.verification = Verify(problem, model, options.verify_starts, options.verification);
+    a.verification = Verify(problem, model, options.verify_starts, options.verification, &lqr);
   }
   return a;
 }

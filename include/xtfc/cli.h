@@ -366,7 +366,7 @@ int Run(const std::string& name, const Problem& problem) {
   assess.simulation = record.simulation;
   assess.verify_starts = record.verify_starts;
   assess.verification = record.verify_options;
-  record.assessment = Assess(problem, record.model, assess);
+  record.assessment = Assess(problem, record.model, assess, &record.summary.lqr);
   return Report(record);
 }
 

@@ -14,6 +14,9 @@
 //
 //   xtfc::LqrResult lqr = xtfc::SolveLqr(lin.a, lin.b, lin.q, lin.r);
 //   if (!lqr.success) std::cerr << lqr.message;
+//
+// problem.h's SolveLqr(problem) linearises a problem first; a run does that once (the solver's
+// Summary::lqr) and hands the result to every later step that takes an `const LqrResult* lqr`.
 
 #ifndef XTFC_LQR_H_
 #define XTFC_LQR_H_
@@ -31,6 +34,11 @@ struct LqrResult {
   Eigen::MatrixXd k;             // m x n, u = -K x
   Eigen::VectorXcd eigenvalues;  // of A - B K
   double riccati_residual = 0;   // max abs entry of the Riccati residual
+  // Derived once here for the steps that use them (trajectory optimisation, the training region,
+  // the rollouts), so that a run solves the Riccati equation once.
+  Eigen::MatrixXd p_root;        // U with U^T U = P
+  double slowest_rate = 0;       // min |Re| of the eigenvalues of A - B K
+  double closed_loop_norm = 0;   // |A - B K|_2: the fastest linear time scale
 };
 
 LqrResult SolveLqr(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, const Eigen::MatrixXd& q,

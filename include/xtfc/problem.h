@@ -37,6 +37,7 @@
 #include "Eigen/Eigenvalues"
 #include "ceres/jet.h"
 #include "xtfc/control.h"
+#include "xtfc/lqr.h"
 
 namespace xtfc {
 
@@ -197,6 +198,27 @@ Linearization Linearize(const Problem& problem) {
   lin.q = 0.5 * (lin.q + lin.q.transpose()).eval();
   return lin;
 }
+
+// The LQR of the problem's linearisation at the origin.
+template <typename Problem>
+LqrResult SolveLqr(const Problem& problem) {
+  const Linearization lin = Linearize(problem);
+  return SolveLqr(lin.a, lin.b, lin.q, lin.r);
+}
+
+namespace internal {
+
+// The steps that take an optional `const LqrResult* lqr` use the caller's when given (a run
+// solves it once) and solve the problem's here otherwise.
+template <typename Problem>
+const LqrResult& GivenOrSolvedLqr(const Problem& problem, const LqrResult* given,
+                                  LqrResult* storage) {
+  if (given != nullptr) return *given;
+  *storage = SolveLqr(problem);
+  return *storage;
+}
+
+}  // namespace internal
 
 }  // namespace xtfc
 

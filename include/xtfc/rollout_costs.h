@@ -125,10 +125,12 @@ RolloutRun Rollout(const Problem& problem, const Control& control, const ValueMo
 template <typename Problem>
 RolloutCosts SampleRolloutCosts(const Problem& problem, const ValueModel& model,
                                 const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
-                                const RolloutOptions& options, uint64_t seed) {
+                                const RolloutOptions& options, uint64_t seed,
+                                const LqrResult* given_lqr = nullptr) {
   constexpr int n = Problem::kNumStates;
   RolloutCosts data;
-  const internal::LqrTerminal lqr = internal::TerminalFromLqr(Linearize(problem));
+  LqrResult solved;
+  const LqrResult& lqr = internal::GivenOrSolvedLqr(problem, given_lqr, &solved);
   if (!lqr.success || options.starts < 1) return data;
   // 20 time constants of the LQR closed loop: saturated arcs take longer than the linear decay.
   const double horizon = 20.0 / lqr.slowest_rate;

@@ -193,13 +193,15 @@ Controller LearnedController(const Policy<Problem>& policy) {
 
 // u = -K x of the linearisation's LQR, limited like the problem's controls: clipped to the box
 // for kClip, saturated smoothly (ubar tanh(u / ubar)) for kTanh, whose cost is infinite on the
-// bound. Returns an empty Controller if the LQR problem has no stabilising solution.
+// bound. Returns an empty Controller if the LQR problem has no stabilising solution. lqr, if
+// given, is the problem's (SolveLqr(problem)), which is otherwise solved here.
 template <typename Problem>
-Controller LqrController(const Problem& problem, std::string* error) {
+Controller LqrController(const Problem& problem, std::string* error,
+                         const LqrResult* given_lqr = nullptr) {
   constexpr int n = Problem::kNumStates;
   constexpr int m = Problem::kNumControls;
-  const Linearization lin = Linearize(problem);
-  const LqrResult lqr = SolveLqr(lin.a, lin.b, lin.q, lin.r);
+  LqrResult solved;
+  const LqrResult& lqr = internal::GivenOrSolvedLqr(problem, given_lqr, &solved);
   if (!lqr.success) {
     *error = lqr.message;
     return Controller();
@@ -259,16 +261,18 @@ double Norm(const double* x, int n);
 double Median(std::vector<double> values);
 }  // namespace internal
 
-// Simulates every row of starts under the learned, LQR and (where known) exact policies.
+// Simulates every row of starts under the learned, LQR and (where known) exact policies. lqr, if
+// given, is the problem's (SolveLqr(problem)), which is otherwise solved here.
 template <typename Problem>
 MonteCarloResult RunMonteCarlo(const Problem& problem, const ValueModel& model,
-                               const PointMatrix& starts, const SimulationOptions& options) {
+                               const PointMatrix& starts, const SimulationOptions& options,
+                               const LqrResult* given_lqr = nullptr) {
   constexpr int n = Problem::kNumStates;
   constexpr int m = Problem::kNumControls;
   const Policy<Problem> policy(problem, model);
   const Controller learned = LearnedController(policy);
   std::string lqr_error;
-  const Controller lqr = LqrController(problem, &lqr_error);
+  const Controller lqr = LqrController(problem, &lqr_error, given_lqr);
   const Controller exact = ExactController(problem);
   const ControlLimits<m> limits = GetControlLimits(problem);
 

@@ -182,6 +182,10 @@ struct SolverSummary {
   double final_cost = 0;
   ceres::Solver::Summary ceres;
   std::vector<IterationRecord> history;
+  // The LQR of the problem's linearisation, solved once per run (success false where it has no
+  // stabilising solution): the warm start, the origin constraint and the closed-loop runs used
+  // it, and Assess() can take it.
+  LqrResult lqr;
 
   // The training region (Solve; training_region.h): the bounding box of the collocation points,
   // the solves made, the points added around closed-loop trajectories in the last one, and the
@@ -233,11 +237,13 @@ namespace xtfc {
 //
 // workspace, if given, is used for the (M + N) x N least-squares matrix and keeps its memory for
 // the next step: first-touching a matrix that size costs about as much as the dense algebra of a
-// Gauss-Newton step on it.
+// Gauss-Newton step on it. lqr, if given, is the problem's (SolveLqr(problem)), which kLqr
+// otherwise solves here.
 template <typename Problem>
 bool WarmStartFit(const Problem& problem, WarmStart warm_start, double regularization,
                   const PointMatrix& points, ValueModel* model, double* fit_rms,
-                  std::string* error, Eigen::MatrixXd* workspace = nullptr) {
+                  std::string* error, Eigen::MatrixXd* workspace = nullptr,
+                  const LqrResult* given_lqr = nullptr) {
   constexpr int n = Problem::kNumStates;
   const int num_hidden = model->num_hidden();
   *fit_rms = 0;
@@ -245,10 +251,12 @@ bool WarmStartFit(const Problem& problem, WarmStart warm_start, double regulariz
     *model->mutable_beta() = Eigen::VectorXd::Zero(num_hidden);
     return true;
   }
-  const Linearization lin = Linearize(problem);
-  Eigen::MatrixXd target_matrix = lin.q;
-  if (warm_start == WarmStart::kLqr) {
-    const LqrResult lqr = SolveLqr(lin.a, lin.b, lin.q, lin.r);
+  Eigen::MatrixXd target_matrix;
+  if (warm_start == WarmStart::kQuadratic) {
+    target_matrix = Linearize(problem).q;
+  } else {
+    LqrResult solved;
+    const LqrResult& lqr = internal::GivenOrSolvedLqr(problem, given_lqr, &solved);
     if (!lqr.success) {
       *error = "--warm_start=lqr: " + lqr.message;
       return false;
@@ -424,14 +432,14 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
 // previous solve's), its features and beta are the start instead of a new draw and Step 1.
 // Solve() calls it once per training region; call it yourself to give your own points or to
 // continue from a saved model. With data (rollout_costs.h), Step 2 also fits V to those values
-// and Step 1b is skipped (it fits the HJB alone). summary's step times and costs are this
-// solve's; total_seconds accumulates. On failure returns false with summary->message set;
-// *model is then unspecified.
+// and Step 1b is skipped (it fits the HJB alone). With lqr (the problem's, SolveLqr(problem)),
+// the LQR is not solved again. summary's step times and costs are this solve's; total_seconds
+// accumulates. On failure returns false with summary->message set; *model is then unspecified.
 template <typename Problem>
 bool SolveOnPoints(const Problem& problem, const SolverOptions& given, const PointMatrix& points,
                    const Eigen::VectorXd& lower, const Eigen::VectorXd& upper, ValueModel* model,
                    SolverSummary* summary, const ValueModel* initial = nullptr,
-                   const RolloutCosts* data = nullptr) {
+                   const RolloutCosts* data = nullptr, const LqrResult* lqr = nullptr) {
   constexpr int n = Problem::kNumStates;
   constexpr int m = Problem::kNumControls;
   const SolverOptions options = given.ForDimension(n);
@@ -439,6 +447,7 @@ bool SolveOnPoints(const Problem& problem, const SolverOptions& given, const Poi
   {
     SolverSummary fresh;
     fresh.total_seconds = summary->total_seconds;
+    fresh.lqr = lqr != nullptr ? *lqr : SolveLqr(problem);
     *summary = fresh;
   }
   if (!options.IsValid(&summary->message)) return false;
@@ -459,7 +468,7 @@ bool SolveOnPoints(const Problem& problem, const SolverOptions& given, const Poi
   if (initial == nullptr &&
       options.model.origin_constraint == OriginConstraint::kValueGradientHessian) {
     Eigen::MatrixXd p;
-    if (!internal::OriginHessian(problem, &p, &summary->message)) return false;
+    if (!internal::OriginHessian(problem, summary->lqr, &p, &summary->message)) return false;
     model->set_quadratic(p);
   }
   summary->num_points = static_cast<int>(points.rows());
@@ -470,7 +479,8 @@ bool SolveOnPoints(const Problem& problem, const SolverOptions& given, const Poi
   const internal::Stopwatch warm_start;
   if (initial == nullptr &&
       !WarmStartFit(problem, options.warm_start, options.warm_start_regularization, points, model,
-                    &summary->warm_start_fit_rms, &summary->message, &workspace)) {
+                    &summary->warm_start_fit_rms, &summary->message, &workspace,
+                    &summary->lqr)) {
     return false;
   }
   // The collocation set's per-point data belong to the refinement, but building them is part of
@@ -558,7 +568,12 @@ bool Solve(const Problem& problem, const SolverOptions& given, ValueModel* model
                                                  options.num_points, options.sampling_seed);
   PointMatrix points = domain_points;
   Eigen::VectorXd lower = domain_lower, upper = domain_upper;
-  if (!SolveOnPoints(problem, options, points, lower, upper, model, summary)) return false;
+  // Solved once: every solve, closed-loop run and trajectory below uses this LQR.
+  const LqrResult lqr = SolveLqr(problem);
+  if (!SolveOnPoints(problem, options, points, lower, upper, model, summary, nullptr, nullptr,
+                     &lqr)) {
+    return false;
+  }
   // The rms HJB residual on the domain's own points of the current model: the region rounds and
   // the rollout fits are judged by how it grows, and each one kept carries its own.
   const bool judged = (options.region.type == TrainingRegion::kTrajectories &&
@@ -582,7 +597,8 @@ bool Solve(const Problem& problem, const SolverOptions& given, ValueModel* model
     for (int round = 1; round < options.region.rounds; ++round) {
       const TrajectoryTube tube =
           SampleTrajectoryTube(problem, *model, domain_lower, domain_upper, options.region, extra,
-                               DeriveSeed(options.sampling_seed, 100 + round));
+                               DeriveSeed(options.sampling_seed, 100 + round), nullptr, nullptr,
+                               &lqr);
       // Nothing to gain where no trajectory leaves, or where V and its closed loop already agree
       // to the closed-loop integration's accuracy.
       if (tube.states_outside == 0 || tube.max_gap <= 1e-6) break;
@@ -592,12 +608,13 @@ bool Solve(const Problem& problem, const SolverOptions& given, ValueModel* model
       // thinner over it and the domain's accuracy fell.
       const ValueModel previous = *model;
       const SolverSummary previous_summary = *summary;
-      if (!SolveOnPoints(problem, options, grown, domain_lower, domain_upper, model, summary)) {
+      if (!SolveOnPoints(problem, options, grown, domain_lower, domain_upper, model, summary,
+                         nullptr, nullptr, &lqr)) {
         return false;
       }
-      const TrajectoryTube after = SampleTrajectoryTube(problem, *model, domain_lower,
-                                                        domain_upper, options.region, 0,
-                                                        options.sampling_seed);
+      const TrajectoryTube after =
+          SampleTrajectoryTube(problem, *model, domain_lower, domain_upper, options.region, 0,
+                               options.sampling_seed, nullptr, nullptr, &lqr);
       const double grown_rms = Validate(problem, *model, domain_points).rms_residual;
       VLOG(1) << "training region round " << round << ": closed-loop |J - V| / V median "
               << tube.median_gap << " -> " << after.median_gap << ", max " << tube.max_gap
@@ -656,18 +673,20 @@ bool Solve(const Problem& problem, const SolverOptions& given, ValueModel* model
     const internal::Stopwatch rollout;
     const double before = summary->total_seconds;
     const uint64_t seed = DeriveSeed(options.sampling_seed, 200);
-    data = SampleRolloutCosts(problem, *model, domain_lower, domain_upper, options.rollouts, seed);
+    data = SampleRolloutCosts(problem, *model, domain_lower, domain_upper, options.rollouts, seed,
+                              &lqr);
     initial_median_gap = data.median_gap;
     initial_max_gap = data.max_gap;
     for (int round = 0; round < options.rollouts.rounds && data.costs.size() > 0; ++round) {
       const ValueModel previous = *model;
       const SolverSummary previous_summary = *summary;
       if (!SolveOnPoints(problem, options, points, lower, upper, model, summary, &previous,
-                         &data)) {
+                         &data, &lqr)) {
         return false;
       }
       RolloutCosts next =
-          SampleRolloutCosts(problem, *model, domain_lower, domain_upper, options.rollouts, seed);
+          SampleRolloutCosts(problem, *model, domain_lower, domain_upper, options.rollouts, seed,
+                             &lqr);
       const double fitted_rms = Validate(problem, *model, domain_points).rms_residual;
       VLOG(1) << "rollout fit " << round + 1 << ": |J - V| / J median " << data.median_gap
               << " -> " << next.median_gap << ", max " << data.max_gap << " -> " << next.max_gap
@@ -693,7 +712,7 @@ bool Solve(const Problem& problem, const SolverOptions& given, ValueModel* model
   if (options.region.type == TrainingRegion::kTrajectories) {
     // Where the final closed loop from the domain's boundary goes, against the training box.
     check = SampleTrajectoryTube(problem, *model, domain_lower, domain_upper, options.region, 0,
-                                 options.sampling_seed, &lower, &upper);
+                                 options.sampling_seed, &lower, &upper, &lqr);
   }
   if (rollouts) {
     summary->rollout_fits = rollout_fits;

@@ -107,14 +107,16 @@ TrajectoryTube SampleTrajectoryTube(const Problem& problem, const ValueModel& mo
                                     const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
                                     const TrainingRegionOptions& options, int count,
                                     uint64_t seed, const Eigen::VectorXd* region_lower = nullptr,
-                                    const Eigen::VectorXd* region_upper = nullptr) {
+                                    const Eigen::VectorXd* region_upper = nullptr,
+                                    const LqrResult* given_lqr = nullptr) {
   constexpr int n = Problem::kNumStates;
   TrajectoryTube tube;
   const Eigen::VectorXd box_lower = region_lower != nullptr ? *region_lower : lower;
   const Eigen::VectorXd box_upper = region_upper != nullptr ? *region_upper : upper;
   tube.lower = box_lower;
   tube.upper = box_upper;
-  const internal::LqrTerminal lqr = internal::TerminalFromLqr(Linearize(problem));
+  LqrResult solved;
+  const LqrResult& lqr = internal::GivenOrSolvedLqr(problem, given_lqr, &solved);
   if (!lqr.success) return tube;
   // By 10 time constants the slowest mode has decayed 2e4 times: the states are deep inside, and
   // a run that has not come home (x^T P x above 1e-4 of its start) is not on its way.

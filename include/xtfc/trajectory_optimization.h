@@ -420,18 +420,6 @@ std::vector<double> Interpolate(const std::vector<double>& t, const std::vector<
 // A solver able to factor the shooting problem's banded normal equations.
 ceres::LinearSolverType ShootingLinearSolver();
 
-// The LQR pieces the transcription needs, or a reason.
-struct LqrTerminal {
-  bool success = false;
-  std::string message;
-  Eigen::MatrixXd p;
-  Eigen::MatrixXd k;
-  Eigen::MatrixXd p_root;      // U with U^T U = P
-  double slowest_rate = 0;     // min |Re| of the closed-loop eigenvalues
-  double closed_loop_norm = 0;  // |A - B K|_2: the fastest linear time scale
-};
-LqrTerminal TerminalFromLqr(const Linearization& lin);
-
 }  // namespace internal
 
 // One transcription on a fixed mesh: the augmented-Lagrangian loop around Ceres. Exposed for
@@ -711,7 +699,7 @@ namespace internal {
 // not available before the next state, so each step holds u(x_k)), from x0; states that blow up
 // end the guess, and the rest decays along the linear closed loop.
 template <typename Problem>
-void LqrGuess(const Problem& problem, const LqrTerminal& lqr, const std::vector<double>& t,
+void LqrGuess(const Problem& problem, const LqrResult& lqr, const std::vector<double>& t,
               const double* x0, std::vector<double>* x, std::vector<double>* u) {
   constexpr int n = Problem::kNumStates;
   constexpr int m = Problem::kNumControls;
@@ -760,7 +748,7 @@ void LqrGuess(const Problem& problem, const LqrTerminal& lqr, const std::vector<
 // The time at which x^T P x along the clipped LQR closed loop falls to ratio of its start, or 0
 // if it does not within max_horizon.
 template <typename Problem>
-double LqrDecayTime(const Problem& problem, const LqrTerminal& lqr, const double* x0,
+double LqrDecayTime(const Problem& problem, const LqrResult& lqr, const double* x0,
                     double ratio, double max_horizon) {
   constexpr int n = Problem::kNumStates;
   const Eigen::Map<const Eigen::Matrix<double, n, 1>> start(x0);
@@ -788,11 +776,13 @@ double LqrDecayTime(const Problem& problem, const LqrTerminal& lqr, const double
 
 }  // namespace internal
 
-// J_opt from x0 (see the header comment). guess, if given, replaces the clipped LQR start guess.
+// J_opt from x0 (see the header comment). guess, if given, replaces the clipped LQR start guess;
+// lqr, if given, is the problem's (SolveLqr(problem)), which is otherwise solved here.
 template <typename Problem>
 TrajectoryOptimum OptimizeTrajectory(const Problem& problem, const double* x0,
                                      const TrajectoryOptimizerOptions& options,
-                                     const TrajectoryGuess* guess = nullptr) {
+                                     const TrajectoryGuess* guess = nullptr,
+                                     const LqrResult* given_lqr = nullptr) {
   constexpr int n = Problem::kNumStates;
   constexpr int m = Problem::kNumControls;
   const auto start_time = std::chrono::steady_clock::now();
@@ -805,7 +795,8 @@ TrajectoryOptimum OptimizeTrajectory(const Problem& problem, const double* x0,
       return result;
     }
   }
-  const internal::LqrTerminal lqr = internal::TerminalFromLqr(Linearize(problem));
+  LqrResult solved;
+  const LqrResult& lqr = internal::GivenOrSolvedLqr(problem, given_lqr, &solved);
   if (!lqr.success) {
     result.message = "trajectory optimisation needs the LQR terminal cost: " + lqr.message;
     return result;

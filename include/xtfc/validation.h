@@ -144,8 +144,10 @@ struct StabilityReport {
 // < 1e-4. 0.1 separates the two with room to spare for coarse models.
 constexpr double kMaxHessianMismatch = 0.1;
 
+// lqr, if given, is the problem's (SolveLqr(problem)), which is otherwise solved here.
 template <typename Problem>
-StabilityReport CheckStability(const Problem& problem, const ValueModel& model) {
+StabilityReport CheckStability(const Problem& problem, const ValueModel& model,
+                               const LqrResult* given_lqr = nullptr) {
   constexpr int n = Problem::kNumStates;
   using Jet = ceres::Jet<double, n>;
   const Policy<Problem> policy(problem, model);
@@ -170,8 +172,8 @@ StabilityReport CheckStability(const Problem& problem, const ValueModel& model) 
   Eigen::MatrixXd half_hessian(n, n);
   for (int i = 0; i < n; ++i) half_hessian.row(i) = 0.5 * vx[i].v.transpose();
 
-  const Linearization lin = Linearize(problem);
-  const LqrResult lqr = SolveLqr(lin.a, lin.b, lin.q, lin.r);
+  LqrResult solved;
+  const LqrResult& lqr = internal::GivenOrSolvedLqr(problem, given_lqr, &solved);
   report.lqr_available = lqr.success;
   if (lqr.success) {
     report.hessian_mismatch = (half_hessian - lqr.p).norm() / lqr.p.norm();

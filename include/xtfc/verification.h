@@ -122,7 +122,7 @@ struct RealisedCost {
 // run that blows up or leaves |x|_inf <= bound costs infinitely much.
 template <typename Problem, typename Controller>
 RealisedCost ClosedLoopCost(const Problem& problem, const Controller& controller,
-                            const LqrTerminal& lqr, const std::vector<double>& t, int substeps,
+                            const LqrResult& lqr, const std::vector<double>& t, int substeps,
                             const double* x0, double convergence_ratio, double bound) {
   constexpr int n = Problem::kNumStates;
   const Eigen::Map<const Eigen::Matrix<double, n, 1>> start(x0);
@@ -175,7 +175,7 @@ VerificationSummary Summarize(const std::vector<StartVerification>& starts);
 
 template <typename Problem>
 StartVerification VerifyStart(const Problem& problem, const Policy<Problem>& policy,
-                              const LqrTerminal& lqr, const double* x0,
+                              const LqrResult& lqr, const double* x0,
                               const VerificationOptions& options) {
   constexpr int n = Problem::kNumStates;
   constexpr int m = Problem::kNumControls;
@@ -183,7 +183,7 @@ StartVerification VerifyStart(const Problem& problem, const Policy<Problem>& pol
   StartVerification out;
   out.x0 = Eigen::Map<const Eigen::VectorXd>(x0, n);
   out.value = policy.Value(x0);
-  TrajectoryOptimum opt = OptimizeTrajectory(problem, x0, options.optimizer);
+  TrajectoryOptimum opt = OptimizeTrajectory(problem, x0, options.optimizer, nullptr, &lqr);
   out.optimizer_success = opt.success;
   out.optimizer_message = opt.message;
   const auto learned = [&policy](const double* x, double* u) { policy.Evaluate(x, u); };
@@ -204,7 +204,8 @@ StartVerification VerifyStart(const Problem& problem, const Policy<Problem>& pol
         learned_cost.cost < opt.cost - 2 * opt.error_estimate - kCostTieTolerance * opt.cost) {
       const TrajectoryGuess guess =
           GuessFrom(SimulateOnMesh(problem, learned, x0, opt.t, options.substeps, bound));
-      TrajectoryOptimum better = OptimizeTrajectory(problem, x0, options.optimizer, &guess);
+      TrajectoryOptimum better =
+          OptimizeTrajectory(problem, x0, options.optimizer, &guess, &lqr);
       if (better.success && better.cost < opt.cost) {
         opt = std::move(better);
         out.reoptimized = true;
@@ -237,16 +238,18 @@ StartVerification VerifyStart(const Problem& problem, const Policy<Problem>& pol
 
 // Verifies the learned model at every row of starts. On bad options or a problem without an
 // LQR terminal cost every start reports the optimiser's message and the summary counts them as
-// failures.
+// failures. lqr, if given, is the problem's (SolveLqr(problem)), which is otherwise solved here.
 template <typename Problem>
 VerificationReport Verify(const Problem& problem, const ValueModel& model,
-                          const PointMatrix& starts, const VerificationOptions& options) {
+                          const PointMatrix& starts, const VerificationOptions& options,
+                          const LqrResult* given_lqr = nullptr) {
   const auto start_time = std::chrono::steady_clock::now();
   VerificationReport report;
   const int count = static_cast<int>(starts.rows());
   report.starts.resize(count);
   std::string error;
-  const internal::LqrTerminal lqr = internal::TerminalFromLqr(Linearize(problem));
+  LqrResult solved;
+  const LqrResult& lqr = internal::GivenOrSolvedLqr(problem, given_lqr, &solved);
   if (!options.IsValid(&error) || !lqr.success) {
     for (int s = 0; s < count; ++s) {
       report.starts[s].x0 = starts.row(s).transpose();

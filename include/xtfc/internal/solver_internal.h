@@ -53,15 +53,14 @@ Eigen::VectorXd InputScale(const Eigen::VectorXd& lower, const Eigen::VectorXd& 
 // Hessian when V is twice differentiable at 0, which needs the control limits strictly around 0
 // (a limit at 0 is active on half of every neighbourhood of the origin). False with a reason.
 template <typename Problem>
-bool OriginHessian(const Problem& problem, Eigen::MatrixXd* p, std::string* error) {
+bool OriginHessian(const Problem& problem, const LqrResult& lqr, Eigen::MatrixXd* p,
+                   std::string* error) {
   const ControlLimits<Problem::kNumControls> limits = GetControlLimits(problem);
   if (limits.type != ControlLimitType::kNone &&
       !((limits.lower.array() < 0).all() && (limits.upper.array() > 0).all())) {
     *error = "origin_constraint=value_gradient_hessian needs control limits strictly around 0";
     return false;
   }
-  const Linearization lin = Linearize(problem);
-  const LqrResult lqr = SolveLqr(lin.a, lin.b, lin.q, lin.r);
   if (!lqr.success) {
     *error = "origin_constraint=value_gradient_hessian needs the LQR solution: " + lqr.message;
     return false;
