@@ -353,7 +353,7 @@ Verdict Judge(const RunRecord& r) {
   }
   // Out of iterations while the cost still fell: at a floor (the last two iterations gained
   // less than --stall_tolerance) the iterations were idle, not short.
-  const std::vector<IterationRecord>& h = r.summary.history;
+  const std::vector<ceres::IterationSummary>& h = r.summary.ceres.iterations;
   const bool still_falling =
       h.size() < 3 || h[h.size() - 3].cost - h.back().cost > FLAGS_stall_tolerance * h[h.size() - 3].cost;
   if (r.summary.outcome == SolveOutcome::kNotConverged &&
@@ -525,9 +525,10 @@ std::string LossHistoryCsv(const SolverSummary& s) {
   std::ostringstream out;
   out << std::setprecision(17)
       << "iteration,cost,gradient_norm,seconds,iteration_seconds,linear_solver_iterations\n";
-  for (const auto& h : s.history) {
-    out << h.iteration << "," << h.cost << "," << h.gradient_norm << "," << h.seconds << ","
-        << h.iteration_seconds << "," << h.linear_solver_iterations << "\n";
+  for (const ceres::IterationSummary& h : s.ceres.iterations) {
+    out << h.iteration << "," << h.cost << "," << h.gradient_norm << ","
+        << h.cumulative_time_in_seconds << "," << h.iteration_time_in_seconds << ","
+        << h.linear_solver_iterations << "\n";
   }
   return out.str();
 }

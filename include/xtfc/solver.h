@@ -136,15 +136,6 @@ struct SolverOptions {
   SolverOptions ForDimension(int num_states) const;
 };
 
-struct IterationRecord {
-  int iteration = 0;
-  double cost = 0;
-  double gradient_norm = 0;
-  double seconds = 0;  // since the refinement started
-  double iteration_seconds = 0;  // this iteration alone (Ceres' iteration_time_in_seconds)
-  int linear_solver_iterations = 0;
-};
-
 // How a solve ended, one value for what the summary's flags and Ceres' termination say together.
 enum class SolveOutcome {
   kFailed,                     // no model: message says why
@@ -180,8 +171,9 @@ struct SolverSummary {
   double warm_start_cost = 0;
   double initial_cost = 0;  // before Step 2
   double final_cost = 0;
+  // Step 2's Ceres summary; its `iterations` are the refinement's history, one entry per
+  // iteration (empty when Step 2 did not run).
   ceres::Solver::Summary ceres;
-  std::vector<IterationRecord> history;
   // The LQR of the problem's linearisation, solved once per run (success false where it has no
   // stabilising solution): the warm start, the origin constraint and the closed-loop runs used
   // it, and Assess() can take it.
@@ -394,8 +386,6 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
   ceres::Solver::Options ceres_options = options.ceres;
   // Whitening is the scaling; Jacobi scaling on top would spread the near-unit spectrum.
   if (whiten) ceres_options.jacobi_scaling = false;
-  internal::HistoryRecorder recorder(&summary->history);
-  ceres_options.callbacks.push_back(&recorder);
   internal::CostThreshold threshold(internal::CostThresholdFor(set, options.residual_tolerance));
   if (options.residual_tolerance > 0) ceres_options.callbacks.push_back(&threshold);
   internal::StallStop stall(options.stall_tolerance);

@@ -1,7 +1,7 @@
 // Private to xtfc: the machinery behind solver.h's steps (Ceres callbacks, the regularised
 // least-squares kernel, the HJB cost, the linear value-data rows, the solve's thresholds). It is
 // installed only because solver.h's templates use it; nothing here is API. solver.h includes it
-// after its public types (IterationRecord), which it uses.
+// after its public types.
 
 #ifndef XTFC_INTERNAL_SOLVER_INTERNAL_H_
 #define XTFC_INTERNAL_SOLVER_INTERNAL_H_
@@ -106,20 +106,6 @@ class StallStop : public ceres::IterationCallback {
   double tolerance_;
   std::vector<double> costs_;
   bool stalled_ = false;
-};
-
-class HistoryRecorder : public ceres::IterationCallback {
- public:
-  explicit HistoryRecorder(std::vector<IterationRecord>* history) : history_(history) {}
-  ceres::CallbackReturnType operator()(const ceres::IterationSummary& summary) override {
-    history_->push_back({summary.iteration, summary.cost, summary.gradient_norm,
-                         summary.cumulative_time_in_seconds, summary.iteration_time_in_seconds,
-                         summary.linear_solver_iterations});
-    return ceres::SOLVER_CONTINUE;
-  }
-
- private:
-  std::vector<IterationRecord>* history_;
 };
 
 // The cost below which the refinement stops: rms(res) <= tol rms(r)  <=>
