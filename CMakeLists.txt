@@ -46,11 +46,10 @@ target_include_directories(xtfc
     $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
   PRIVATE
     ${CMAKE_CURRENT_SOURCE_DIR})
-# LAPACK (and its BLAS) go first, with --no-as-needed, so that the system's BLAS/LAPACK (OpenBLAS
-# where installed) provides dgemm_, dgeqrf_ and friends for the whole program. Debian's libceres
-# also pulls in ATLAS' BLAS; were it searched first, every LAPACK call, ours and Ceres' LAPACK
-# path alike, would run on ATLAS' kernels (measured 3-5x slower here).
-target_link_options(xtfc INTERFACE "LINKER:--no-as-needed")
+# LAPACK::LAPACK (OpenBLAS where installed) is linked ahead of the BLAS libraries that Debian's
+# libceres names (ATLAS'), so it provides dgemm_, dgeqrf_ and friends to the whole program and
+# the linker's default --as-needed drops the others: ATLAS' kernels were measured 3-5x slower.
+# No linker option is imposed on users; tests/install_test checks a user's program's bindings.
 target_link_libraries(xtfc
   PUBLIC LAPACK::LAPACK Ceres::ceres Eigen3::Eigen Boost::headers
   PRIVATE nlohmann_json::nlohmann_json)

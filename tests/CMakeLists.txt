@@ -64,6 +64,8 @@ add_test(NAME install_test
     -DBINARY_DIR=${PROJECT_BINARY_DIR}
     -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_test
     -DBUILD_TYPE=${CMAKE_BUILD_TYPE}
+    "-DLAPACK_LIBRARIES=${LAPACK_LIBRARIES}"
+    -DCC=${XTFC_C_COMPILER}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/install_test/run.cmake)
 set_tests_properties(install_test PROPERTIES TIMEOUT 900)
 

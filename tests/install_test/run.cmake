@@ -26,6 +26,28 @@ run(${CMAKE_COMMAND} -S ${SOURCE_DIR}/tests/install_test/project -B ${WORK_DIR}/
 run(${CMAKE_COMMAND} --build ${WORK_DIR}/build -j2)
 run(${WORK_DIR}/build/oscillator)
 
+# xtfc imposes no linker option: with the linker's defaults every BLAS/LAPACK symbol of the
+# user's program (its own, Ceres', SuiteSparse's) binds to LAPACK::LAPACK's library, not to the
+# ATLAS BLAS that Debian's Ceres also names.
+list(GET LAPACK_LIBRARIES 0 lapack)
+get_filename_component(lapack ${lapack} NAME_WE)
+execute_process(COMMAND ${CMAKE_COMMAND} -E env LD_BIND_NOW=1 LD_DEBUG=bindings
+                        ${WORK_DIR}/build/oscillator_driver --help
+                RESULT_VARIABLE code OUTPUT_QUIET ERROR_VARIABLE bindings)
+string(REGEX MATCHALL "binding file [^\n]* to [^ ]* \\[[0-9]+\\]: normal symbol `d(gemm|geqrf|potrf|gees|syrk)_'"
+       blas "${bindings}")
+list(LENGTH blas count)
+if(NOT code EQUAL 0 OR count EQUAL 0)
+  message(FATAL_ERROR "no BLAS/LAPACK bindings seen (exit ${code})")
+endif()
+foreach(line IN LISTS blas)
+  string(REGEX REPLACE "^.* to ([^ ]*) .*$" "\\1" target "${line}")
+  get_filename_component(target ${target} NAME_WE)
+  if(NOT target STREQUAL lapack)
+    message(FATAL_ERROR "a BLAS/LAPACK symbol binds to ${target}, not ${lapack}: ${line}")
+  endif()
+endforeach()
+
 # The user's driver, xtfc::cli::Main: solve with outputs, a saved model, then that model
 # evaluated and verified, and bad input refused.
 set(driver ${WORK_DIR}/build/oscillator_driver)
@@ -47,6 +69,17 @@ run(${driver} --model=${WORK_DIR}/run/model.json --verify_starts=4
     --output_dir=${WORK_DIR}/verified)
 expect_file(${WORK_DIR}/verified/verification.csv)
 expect_file(${WORK_DIR}/verified/verification.json)
+
+# The model exported to C (B(x) is a hook here, the oscillator's gain depends on x1), compiled
+# as strict C99 into the user's program: V and u as the driver evaluated them.
+run(${driver} --model=${WORK_DIR}/run/model.json --export_c --output_dir=${WORK_DIR}/c)
+run(${CC} -std=c99 -Wall -Wextra -Werror -pedantic -O2 -I${WORK_DIR}/c
+    ${SOURCE_DIR}/tests/install_test/project/use_export.c ${WORK_DIR}/c/xtfc.c -lm
+    -o ${WORK_DIR}/use_export)
+execute_process(COMMAND ${WORK_DIR}/use_export RESULT_VARIABLE code OUTPUT_VARIABLE exported)
+if(NOT code EQUAL 0 OR NOT exported MATCHES "^V=0.3125 u=0.3125 Vf=0.3125 uf=0.3125 outside=0")
+  message(FATAL_ERROR "unexpected exported controller (${code}): ${exported}")
+endif()
 run_fails(1 "error: --mass: unknown flag" ${driver} --mass=2)
 run_fails(1 "--model: give --points, --verify_starts or --export_c" ${driver}
           --model=${WORK_DIR}/run/model.json)
