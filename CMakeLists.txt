@@ -11,6 +11,14 @@ set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 
 option(XTFC_BUILD_TESTS "Build the tests" ON)
 option(XTFC_BUILD_DRIVERS "Build the problem drivers and tools" ON)
+# The whole build, tests included, under AddressSanitizer and UndefinedBehaviorSanitizer
+# (README, "Sanitizers"). Any finding ends the program with a non-zero exit.
+option(XTFC_SANITIZE "Build with -fsanitize=address,undefined" OFF)
+if(XTFC_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)

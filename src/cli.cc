@@ -200,10 +200,20 @@ bool WriteTemporary(const std::string& path, const std::string& text, std::strin
   return true;
 }
 
-// Writes every file or none: temporaries first, then renames.
+// Writes every file or none: temporaries first, then renames. The directories are created here,
+// when there is something to write, so that a run that fails leaves no empty output directory.
 bool WriteAll(const std::vector<std::pair<std::string, std::string>>& files, std::string* error) {
   std::vector<std::string> temporaries;
   for (const auto& [path, text] : files) {
+    const std::filesystem::path parent = std::filesystem::path(path).parent_path();
+    std::error_code code;
+    if (!parent.empty()) std::filesystem::create_directories(parent, code);
+    if (!parent.empty() && !std::filesystem::is_directory(parent, code)) {
+      for (const auto& t : temporaries) std::remove(t.c_str());
+      *error = "cannot create the directory " + parent.string() +
+               (code ? ": " + code.message() : std::string());
+      return false;
+    }
     std::string temporary;
     if (!WriteTemporary(path, text, &temporary, error)) {
       for (const auto& t : temporaries) std::remove(t.c_str());
@@ -1261,8 +1271,7 @@ bool OptionsFromFlags(int num_states, SolverOptions* options, std::string* error
   *options = options->ForDimension(num_states);
   std::string reason;
   if (!options->IsValid(&reason)) {
-    // IsValid names the option, which is also the flag's name.
-    *error = (reason.rfind("ceres: ", 0) == 0 ? reason : "--" + reason);
+    *error = OptionMessageAsFlag(reason);
     return false;
   }
   const double share =
@@ -1351,6 +1360,35 @@ void SetDefault(const char* flag, const std::string& value) {
       << "no flag --" << flag;
 }
 
+std::string OptionMessageAsFlag(const std::string& reason) {
+  if (reason.rfind("ceres: ", 0) == 0) return reason;
+  // Library names that are not one flag's.
+  static const std::map<std::string, std::string> kFlags = {
+      {"domain", "domain_lower/--domain_upper"}};
+  const size_t colon = reason.find(':');
+  const std::string name = reason.substr(0, colon);
+  const auto it = kFlags.find(name);
+  if (colon == std::string::npos || it == kFlags.end()) return "--" + reason;
+  return "--" + it->second + reason.substr(colon);
+}
+
+bool CheckWritableFile(const std::string& flag, const std::string& path, std::string* error) {
+  namespace fs = std::filesystem;
+  std::error_code code;
+  const fs::path file = path;
+  const fs::path parent = file.has_parent_path() ? file.parent_path() : fs::path(".");
+  if (fs::is_directory(file, code)) {
+    *error = "--" + flag + ": " + path + " is a directory";
+    return false;
+  }
+  if (!fs::is_directory(parent, code) || access(parent.c_str(), W_OK | X_OK) != 0) {
+    *error = "--" + flag + ": cannot write in " + parent.string() + "/: " +
+             std::strerror(errno ? errno : ENOENT);
+    return false;
+  }
+  return true;
+}
+
 bool PrepareOutputs(std::string* error) {
   namespace fs = std::filesystem;
   // Everything is checked before anything is created, so bad input leaves nothing behind; the
@@ -1393,14 +1431,7 @@ bool PrepareOutputs(std::string* error) {
       return false;
     }
   }
-  if (!dir.empty()) {
-    fs::create_directories(dir, code);  // like mkdir -p; fine if it exists
-    if (!fs::is_directory(dir)) {
-      *error = "--output_dir: cannot create the directory " + FLAGS_output_dir +
-               (code ? ": " + code.message() : std::string());
-      return false;
-    }
-  }
+  // The directory itself is created when the outputs are written (WriteAll).
   return true;
 }
 
@@ -1521,21 +1552,19 @@ int Report(const RunRecord& r) {
               << ")\n";
   }
 
+  // One set, the saved model included: every file is written to a temporary first and only then
+  // are they renamed into place, summary.json last, so that a complete set is one whose
+  // summary.json is this run's.
+  std::vector<std::pair<std::string, std::string>> files;
+  const std::string dir = FLAGS_output_dir + "/";
   if (!FLAGS_output_dir.empty()) {
-    const std::string dir = FLAGS_output_dir + "/";
-    std::string error;
-    std::vector<std::pair<std::string, std::string>> files = {
-        {dir + "summary.json", SummaryJson(r)},
-        {dir + "loss_history.csv", LossHistoryCsv(s)},
-        {dir + "value_grid.csv", ValueGridCsv(r)}};
+    files = {{dir + "loss_history.csv", LossHistoryCsv(s)}, {dir + "value_grid.csv", ValueGridCsv(r)}};
     if (r.assessment.closed_loop.report.trajectories > 0) {
       files.push_back({dir + "trajectories.csv", TrajectoriesCsv(r)});
     }
     if (r.verify_starts.rows() > 0) {
       files.push_back({dir + "verification.csv", VerificationCsv(r.assessment.verification, r.num_states)});
     }
-    if (!WriteAll(files, &error)) return Fail("--output_dir: " + error);
-    std::cout << "wrote " << files.size() << " files to " << dir << "\n";
   }
   if (!FLAGS_save_model.empty()) {
     SavedModel saved;
@@ -1548,9 +1577,21 @@ int Report(const RunRecord& r) {
     saved.training_upper = s.training_upper;
     saved.num_controls = r.num_controls;
     saved.model = r.model;
+    files.push_back({FLAGS_save_model, ModelText(saved)});
+  }
+  if (!FLAGS_output_dir.empty()) files.push_back({dir + "summary.json", SummaryJson(r)});
+  if (!files.empty()) {
     std::string error;
-    if (!SaveModel(FLAGS_save_model, saved, &error)) return Fail("--save_model: " + error);
-    std::cout << "saved the model to " << FLAGS_save_model << "\n";
+    if (!WriteAll(files, &error)) {
+      return Fail((FLAGS_output_dir.empty() ? "--save_model: " : "--output_dir: ") + error);
+    }
+    if (!FLAGS_output_dir.empty()) {
+      std::cout << "wrote " << files.size() - !FLAGS_save_model.empty() << " files to " << dir
+                << "\n";
+    }
+    if (!FLAGS_save_model.empty()) {
+      std::cout << "saved the model to " << FLAGS_save_model << "\n";
+    }
   }
   return verdict.code;
 }

@@ -8,6 +8,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 #include "nlohmann/json.hpp"
@@ -68,7 +69,7 @@ bool JsonToMap(const json& j, const char* name, std::map<std::string, std::strin
 
 }  // namespace
 
-bool SaveModel(const std::string& path, const SavedModel& saved, std::string* error) {
+std::string ModelText(const SavedModel& saved) {
   const ValueModel& model = saved.model;
   const ValueModelOptions& o = model.options();
   json j;
@@ -104,11 +105,14 @@ bool SaveModel(const std::string& path, const SavedModel& saved, std::string* er
     quadratic.push_back(VectorToJson(model.quadratic().row(r).transpose()));
   }
   j["quadratic"] = quadratic;
+  return j.dump(1) + "\n";
+}
 
+bool SaveModel(const std::string& path, const SavedModel& saved, std::string* error) {
   const std::string temporary = path + ".tmp." + std::to_string(getpid());
   {
     std::ofstream out(temporary, std::ios::trunc);
-    out << j.dump(1) << "\n";
+    out << ModelText(saved);
     out.close();
     if (!out) {
       std::remove(temporary.c_str());
@@ -157,10 +161,17 @@ bool LoadModel(const std::string& path, SavedModel* saved, std::string* error) {
   for (const char* key : {"problem", "activation", "origin_constraint"}) {
     if (!j.contains(key) || !j[key].is_string()) return fail(std::string("missing '") + key + "'");
   }
+  // Sizes are read wide and bounded before anything is allocated: a 3 KB file must not be able to
+  // ask for gigabytes. The neurons are bounded by the rows the file holds (checked below), the
+  // states by kMaxModelStates, since V's quadratic part is n x n.
   for (const char* key : {"num_states", "num_controls", "num_hidden"}) {
-    if (!j.contains(key) || !j[key].is_number_integer() || j[key].get<int>() <= 0) {
+    if (!j.contains(key) || !j[key].is_number_integer() || j[key].get<int64_t>() <= 0 ||
+        j[key].get<int64_t>() > std::numeric_limits<int>::max()) {
       return fail(std::string("'") + key + "' must be a positive integer");
     }
+  }
+  if (j["num_states"].get<int64_t>() > kMaxModelStates) {
+    return fail("'num_states' must be at most " + std::to_string(kMaxModelStates));
   }
   for (const char* key : {"slope", "weight_scale", "bias_scale"}) {
     if (!j.contains(key) || !j[key].is_number() || !std::isfinite(j[key].get<double>())) {
@@ -186,8 +197,14 @@ bool LoadModel(const std::string& path, SavedModel* saved, std::string* error) {
   if (!options.IsValid(&reason)) return fail(reason);
 
   Eigen::VectorXd biases, beta, row;
-  if (!j.contains("weights") || !j["weights"].is_array() ||
-      static_cast<int>(j["weights"].size()) != num_hidden) {
+  auto rows_of = [&](const json& rows, int count) {
+    if (!rows.is_array() || static_cast<int64_t>(rows.size()) != count) return false;
+    for (const json& r : rows) {
+      if (!r.is_array() || static_cast<int64_t>(r.size()) != n) return false;
+    }
+    return true;
+  };
+  if (!j.contains("weights") || !rows_of(j["weights"], num_hidden)) {
     return fail("'weights' must be " + std::to_string(num_hidden) + " rows of " +
                 std::to_string(n) + " numbers");
   }
@@ -230,7 +247,7 @@ bool LoadModel(const std::string& path, SavedModel* saved, std::string* error) {
   // is wrong without it; zero when absent otherwise (files written before it existed).
   Eigen::MatrixXd quadratic = Eigen::MatrixXd::Zero(n, n);
   if (j.contains("quadratic")) {
-    if (!j["quadratic"].is_array() || static_cast<int>(j["quadratic"].size()) != n) {
+    if (!rows_of(j["quadratic"], n)) {
       return fail("'quadratic' must be " + std::to_string(n) + " rows of " + std::to_string(n) +
                   " numbers");
     }

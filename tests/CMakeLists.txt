@@ -58,6 +58,9 @@ if(XTFC_BUILD_DRIVERS)
 endif()
 
 # Install to a temporary prefix, then configure, build and run an outside project against it.
+# (Not in a sanitizer build: the outside project is built as a user would, without the
+# sanitizers that the installed library would then need.)
+if(NOT XTFC_SANITIZE)
 add_test(NAME install_test
   COMMAND ${CMAKE_COMMAND}
     -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
@@ -68,6 +71,7 @@ add_test(NAME install_test
     -DCC=${XTFC_C_COMPILER}
     -P ${CMAKE_CURRENT_SOURCE_DIR}/install_test/run.cmake)
 set_tests_properties(install_test PROPERTIES TIMEOUT 900)
+endif()
 
 # The figures: a driver's output through tools/plot.py (Debian's python3 with matplotlib).
 if(XTFC_BUILD_DRIVERS)

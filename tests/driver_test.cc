@@ -298,6 +298,15 @@ TEST_F(DriverTest, BadInputFailsCleanly) {
       {"--num_hidden=1e9", "--num_hidden: '1e9' is not a valid int32"},
       {"--whiten=maybe", "--whiten: 'maybe' is not a valid bool"},
       {"--horizon=", "--horizon: '' is not a valid double"},
+      // What the solve would refuse is refused before it: exit 1, no output directory.
+      {"--control_weight=1e-300",
+       "--origin_constraint: value_gradient_hessian needs the LQR solution"},
+      {"--control_weight=1e-300 --origin_constraint=value_and_gradient",
+       "--warm_start: lqr needs the LQR solution"},
+      {"--num_points=1 --warm_start_regularization=0",
+       "--warm_start_regularization: must be positive with fewer collocation points (1)"},
+      {"--domain_lower=-1e-300,-1e-300 --domain_upper=1e-300,1e-300",
+       "--domain_lower/--domain_upper: the running cost r(x) is 0 at every collocation point"},
   };
   const fs::path out = dir_ / "never";
   for (const auto& c : cases) {
@@ -865,7 +874,8 @@ TEST_F(DriverTest, BenchRunsAUsersDriver) {
   fs::remove(csv);
   for (const std::string& bad : {std::string(" --settings=stiffness=-1"),
                                  std::string(" --problem=pendulum"),
-                                 std::string(" --driver=") + dir_.string()}) {
+                                 std::string(" --driver=") + dir_.string(),
+                                 std::string(" --csv=") + (dir_ / "no" / "b.csv").string()}) {
     r = Run(XTFC_BENCH, common + bad);
     EXPECT_EQ(r.code, 1) << bad << ": " << r.err;
     EXPECT_EQ(r.err.rfind("error: ", 0), 0u) << bad << ": " << r.err;

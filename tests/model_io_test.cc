@@ -2,9 +2,13 @@
 
 #include <unistd.h>
 
+#include <cctype>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <random>
+#include <vector>
 
 #include "tests/test_problems.h"
 
@@ -79,7 +83,11 @@ TEST_F(ModelIoTest, RejectsBadFiles) {
   };
   expect_error(edit("\"format_version\": 1", "\"format_version\": 7"), "format_version 7");
   expect_error(edit("\"num_hidden\": 20", "\"num_hidden\": 21"), "weights");
-  expect_error(edit("\"num_states\": 2", "\"num_states\": 3"), "weights row");
+  expect_error(edit("\"num_states\": 2", "\"num_states\": 3"), "'weights' must be 20 rows of 3");
+  // Sizes that would allocate before any check: refused from the header alone.
+  expect_error(edit("\"num_states\": 2", "\"num_states\": 2147483647"), "at most 4096");
+  expect_error(edit("\"num_states\": 2", "\"num_states\": 4294967298"), "positive integer");
+  expect_error(edit("\"num_hidden\": 20", "\"num_hidden\": 2147483647"), "'weights' must be");
   expect_error(edit("\"activation\": \"swish\"", "\"activation\": \"relu\""), "activation");
   expect_error(edit("\"beta\": [", "\"beta\": [\"x\","), "beta");
   // 2^32 + 1 is not 1.
@@ -90,6 +98,86 @@ TEST_F(ModelIoTest, RejectsBadFiles) {
   std::filesystem::create_directories(Path("a_directory"));
   EXPECT_FALSE(LoadModel(Path("a_directory"), &loaded, &error));
   EXPECT_NE(error.find("is a directory"), std::string::npos) << error;
+}
+
+// A seeded mutation test of the loader: 3000 corruptions of a good file (numbers swapped for
+// extreme or ill-typed values, spans deleted or repeated, bytes changed) either load into a
+// consistent model or are refused with a reason. None may crash, hang or allocate past the file.
+TEST_F(ModelIoTest, MutantsLoadOrAreRefused) {
+  std::string error;
+  ASSERT_TRUE(SaveModel(Path("m.json"), saved_, &error));
+  const std::string good = Read("m.json");
+  std::vector<std::pair<size_t, size_t>> numbers;  // [begin, end) of each number token
+  for (size_t i = 0; i < good.size();) {
+    if ((std::isdigit(static_cast<unsigned char>(good[i])) || good[i] == '-') &&
+        (i == 0 || !std::isalnum(static_cast<unsigned char>(good[i - 1])))) {
+      size_t end = i + 1;
+      while (end < good.size() && std::strchr("0123456789.eE+-", good[end]) != nullptr) ++end;
+      numbers.emplace_back(i, end);
+      i = end;
+    } else {
+      ++i;
+    }
+  }
+  ASSERT_GT(numbers.size(), 60u);
+  const std::vector<std::string> values = {
+      "2147483647", "4294967297", "18446744073709551615", "-1", "0", "1e308", "-1e308", "1e999",
+      "NaN", "\"x\"", "[]", "{}", "null", "true", "3.5", "[1, 2]", "-0"};
+  const std::string junk = "[]{},:\"0123456789-e.";
+  std::mt19937_64 rng(20261217);
+  auto pick = [&](size_t count) { return static_cast<size_t>(rng() % count); };
+  int loaded_count = 0;
+  for (int mutant = 0; mutant < 3000; ++mutant) {
+    std::string text = good;
+    const int edits = 1 + static_cast<int>(pick(3));
+    for (int e = 0; e < edits && !text.empty(); ++e) {
+      switch (pick(5)) {
+        case 0: {  // a number swapped (positions of the good file; later edits may shift them)
+          const auto [begin, end] = numbers[pick(numbers.size())];
+          if (end <= text.size()) text.replace(begin, end - begin, values[pick(values.size())]);
+          break;
+        }
+        case 1: {
+          const size_t at = pick(text.size());
+          text.erase(at, 1 + pick(20));
+          break;
+        }
+        case 2: {
+          const size_t at = pick(text.size());
+          text.insert(at, text.substr(at, 1 + pick(40)));
+          break;
+        }
+        case 3:
+          text[pick(text.size())] = junk[pick(junk.size())];
+          break;
+        default:
+          text.insert(pick(text.size() + 1), 1, junk[pick(junk.size())]);
+      }
+    }
+    Write("mutant.json", text);
+    SavedModel loaded;
+    if (!LoadModel(Path("mutant.json"), &loaded, &error)) {
+      EXPECT_FALSE(error.empty()) << "mutant " << mutant;
+      continue;
+    }
+    ++loaded_count;
+    const ValueModel& model = loaded.model;
+    ASSERT_GE(model.num_states(), 1) << "mutant " << mutant;
+    ASSERT_LE(model.num_states(), kMaxModelStates) << "mutant " << mutant;
+    ASSERT_EQ(model.weights().rows(), model.num_hidden()) << "mutant " << mutant;
+    ASSERT_EQ(model.weights().cols(), model.num_states()) << "mutant " << mutant;
+    ASSERT_EQ(model.beta().size(), model.num_hidden()) << "mutant " << mutant;
+    ASSERT_EQ(loaded.domain_lower.size(), model.num_states()) << "mutant " << mutant;
+    // V(0) = eta(0) - eta(0) = 0 by construction, unless a weight as large as 1e308 (finite, so
+    // accepted) overflows eta.
+    const std::vector<double> zero(model.num_states(), 0.0);
+    const double value = model.Value(zero.data());
+    EXPECT_TRUE(value == 0 || !std::isfinite(value)) << "mutant " << mutant << ": " << value;
+  }
+  // Most corruptions are refused; some (a changed digit of a weight) are still valid models.
+  EXPECT_GT(loaded_count, 0);
+  EXPECT_LT(loaded_count, 3000);
+  RecordProperty("loaded", loaded_count);
 }
 
 TEST_F(ModelIoTest, UnwritablePathFailsCleanly) {

@@ -393,6 +393,8 @@ std::string Describe(const std::string& setting) {
 
 int BenchMain(const std::vector<int>& sizes_hidden, const std::vector<int>& sizes_points) {
   const bool driver = !FLAGS_driver.empty();
+  std::string error;
+  if (!FLAGS_csv.empty() && !CheckWritableFile("csv", FLAGS_csv, &error)) return Fail(error);
   const std::vector<std::string> problems = ProblemNames();
   if (driver) {
     if (access(FLAGS_driver.c_str(), X_OK) != 0 || std::filesystem::is_directory(FLAGS_driver)) {

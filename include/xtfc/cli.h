@@ -330,6 +330,12 @@ bool StartsFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
 // Creates --output_dir if needed and checks it and --save_model's directory are writable
 // (before any work is done).
 bool PrepareOutputs(std::string* error);
+// A file that --flag will write once the work is done: refused now unless its directory exists
+// and is writable and the path is not a directory.
+bool CheckWritableFile(const std::string& flag, const std::string& path, std::string* error);
+// A library reason ("option: why", naming SolverOptions' options) as a flag's ("--flag: why"):
+// the options are named like their flags, except those in the table in cli.cc.
+std::string OptionMessageAsFlag(const std::string& reason);
 // Human summary on stdout; files under --output_dir and --save_model. Returns the exit code.
 int Report(const RunRecord& record);
 
@@ -354,6 +360,8 @@ int Run(const std::string& name, const Problem& problem) {
                              &record.verify_starts, &error)) {
     return Fail(error);
   }
+  // What Solve would refuse is bad input: refused here, before any work and any output.
+  if (!CheckSolvable(problem, record.options, &error)) return Fail(OptionMessageAsFlag(error));
   if (!PrepareOutputs(&error)) return Fail(error);
 
   if (!Solve(problem, record.options, &record.model, &record.summary)) {

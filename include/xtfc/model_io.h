@@ -26,6 +26,8 @@
 namespace xtfc {
 
 constexpr int kModelFormatVersion = 1;
+// The largest state dimension a model file may declare (V's quadratic part is n x n).
+constexpr int kMaxModelStates = 4096;
 
 struct SavedModel {
   std::string problem;
@@ -41,7 +43,11 @@ struct SavedModel {
   ValueModel model;
 };
 
-// Writes to path through a temporary file renamed into place: a failed save leaves no file.
+// The file's text (JSON), for callers that write it with other files as one set.
+std::string ModelText(const SavedModel& saved);
+
+// Writes ModelText to path through a temporary file renamed into place: a failed save leaves no
+// file.
 bool SaveModel(const std::string& path, const SavedModel& saved, std::string* error);
 
 // Checks the format version, every shape against num_states / num_hidden, and that every number

@@ -250,7 +250,7 @@ bool WarmStartFit(const Problem& problem, WarmStart warm_start, double regulariz
     LqrResult solved;
     const LqrResult& lqr = internal::GivenOrSolvedLqr(problem, given_lqr, &solved);
     if (!lqr.success) {
-      *error = "--warm_start=lqr: " + lqr.message;
+      *error = "warm_start: lqr needs the LQR solution: " + lqr.message;
       return false;
     }
     target_matrix = lqr.p;
@@ -538,6 +538,53 @@ bool SolveOnPoints(const Problem& problem, const SolverOptions& given, const Poi
   return true;
 }
 
+// The checks Solve makes before any work, callable on their own (the drivers make them before
+// they touch their outputs): valid options and problem, the LQR solution where the warm start or
+// the origin constraint needs it, a warm-start least-squares problem that its regularisation
+// makes solvable, and a running cost that is not zero at every collocation point (a domain so
+// small that r underflows leaves nothing to learn). The reason starts with the option's name.
+// lqr, if given, is the problem's (SolveLqr(problem)), which is otherwise solved here.
+template <typename Problem>
+bool CheckSolvable(const Problem& problem, const SolverOptions& given, std::string* error,
+                   const LqrResult* given_lqr = nullptr) {
+  constexpr int n = Problem::kNumStates;
+  const SolverOptions options = given.ForDimension(n);
+  if (!options.IsValid(error)) return false;
+  if (!ValidateProblem(problem, error)) return false;
+  const bool lqr_start = options.warm_start == WarmStart::kLqr;
+  const bool hessian = options.model.origin_constraint == OriginConstraint::kValueGradientHessian;
+  if (lqr_start || hessian) {
+    LqrResult solved;
+    const LqrResult& lqr = internal::GivenOrSolvedLqr(problem, given_lqr, &solved);
+    Eigen::MatrixXd p;
+    if (hessian && !internal::OriginHessian(problem, lqr, &p, error)) return false;
+    if (!lqr.success) {
+      *error = "warm_start: lqr needs the LQR solution: " + lqr.message;
+      return false;
+    }
+  }
+  if (options.warm_start != WarmStart::kNone && !(options.warm_start_regularization > 0) &&
+      options.num_points < options.model.num_hidden) {
+    *error = "warm_start_regularization: must be positive with fewer collocation points (" +
+             std::to_string(options.num_points) + ") than neurons (" +
+             std::to_string(options.model.num_hidden) + ")";
+    return false;
+  }
+  const PointMatrix points = SamplePoints(options.sampling, problem.domain.lower,
+                                          problem.domain.upper, options.num_points,
+                                          options.sampling_seed);
+  bool any_cost = false;
+  for (int i = 0; i < points.rows() && !any_cost; ++i) {
+    any_cost = problem.StateCost(points.row(i).data()) > 0;
+  }
+  if (!any_cost) {
+    *error = "domain: the running cost r(x) is 0 at every collocation point: r is zero there, or "
+             "the domain is too small for r to be represented";
+    return false;
+  }
+  return true;
+}
+
 // The whole of Algorithm 1 over the training region (training_region.h): samples the points in
 // the problem's domain and solves; with TrainingRegion::kTrajectories, then adds points around
 // the states the learned closed loop visits outside the domain and solves again, up to
@@ -552,14 +599,15 @@ bool Solve(const Problem& problem, const SolverOptions& given, ValueModel* model
   const internal::Stopwatch total;
   if (!options.IsValid(&summary->message)) return false;
   if (!ValidateProblem(problem, &summary->message)) return false;
+  // Solved once: every solve, closed-loop run and trajectory below uses this LQR.
+  const LqrResult lqr = SolveLqr(problem);
+  if (!CheckSolvable(problem, options, &summary->message, &lqr)) return false;
   const Eigen::VectorXd domain_lower = problem.domain.lower;
   const Eigen::VectorXd domain_upper = problem.domain.upper;
   const PointMatrix domain_points = SamplePoints(options.sampling, domain_lower, domain_upper,
                                                  options.num_points, options.sampling_seed);
   PointMatrix points = domain_points;
   Eigen::VectorXd lower = domain_lower, upper = domain_upper;
-  // Solved once: every solve, closed-loop run and trajectory below uses this LQR.
-  const LqrResult lqr = SolveLqr(problem);
   if (!SolveOnPoints(problem, options, points, lower, upper, model, summary, nullptr, nullptr,
                      &lqr)) {
     return false;

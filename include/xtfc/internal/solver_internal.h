@@ -58,11 +58,11 @@ bool OriginHessian(const Problem& problem, const LqrResult& lqr, Eigen::MatrixXd
   const ControlLimits<Problem::kNumControls> limits = GetControlLimits(problem);
   if (limits.type != ControlLimitType::kNone &&
       !((limits.lower.array() < 0).all() && (limits.upper.array() > 0).all())) {
-    *error = "origin_constraint=value_gradient_hessian needs control limits strictly around 0";
+    *error = "origin_constraint: value_gradient_hessian needs control limits strictly around 0";
     return false;
   }
   if (!lqr.success) {
-    *error = "origin_constraint=value_gradient_hessian needs the LQR solution: " + lqr.message;
+    *error = "origin_constraint: value_gradient_hessian needs the LQR solution: " + lqr.message;
     return false;
   }
   *p = lqr.p;
