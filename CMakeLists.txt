@@ -18,6 +18,12 @@ if(XTFC_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all
                       -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
+  # Under ASan Eigen stops trusting malloc's 16-byte alignment and frees through its own offset
+  # header, while Debian's libceres, built without ASan, allocates Eigen matrices with plain
+  # malloc: freeing one of Ceres' (a GradientChecker result) would then be reported as a heap
+  # overflow. Both sides use malloc as it is, which on x86-64 (glibc and ASan's allocator)
+  # returns 16-byte aligned blocks.
+  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
 endif()
 
 include(GNUInstallDirs)
