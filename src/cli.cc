@@ -1419,17 +1419,16 @@ bool PrepareOutputs(std::string* error) {
   }
   if (!FLAGS_save_model.empty()) {
     const fs::path path = FLAGS_save_model;
-    if (fs::is_directory(path, code)) {
-      *error = "--save_model: " + FLAGS_save_model + " is a directory";
-      return false;
-    }
     const fs::path parent = path.has_parent_path() ? path.parent_path() : fs::path(".");
     const bool in_output_dir =
         !dir.empty() && fs::weakly_canonical(parent, code) == fs::weakly_canonical(dir, code);
-    if (!in_output_dir && access(parent.c_str(), W_OK | X_OK) != 0) {
-      *error = "--save_model: cannot write in " + parent.string() + "/: " + std::strerror(errno);
+    // The output directory, checked above, may not exist yet: there only a directory in the
+    // model's place is in the way.
+    if (in_output_dir && fs::is_directory(path, code)) {
+      *error = "--save_model: " + FLAGS_save_model + " is a directory";
       return false;
     }
+    if (!in_output_dir && !CheckWritableFile("save_model", FLAGS_save_model, error)) return false;
   }
   // The directory itself is created when the outputs are written (WriteAll).
   return true;
@@ -1586,8 +1585,8 @@ int Report(const RunRecord& r) {
       return Fail((FLAGS_output_dir.empty() ? "--save_model: " : "--output_dir: ") + error);
     }
     if (!FLAGS_output_dir.empty()) {
-      std::cout << "wrote " << files.size() - !FLAGS_save_model.empty() << " files to " << dir
-                << "\n";
+      const size_t outputs = files.size() - (FLAGS_save_model.empty() ? 0 : 1);
+      std::cout << "wrote " << outputs << " files to " << dir << "\n";
     }
     if (!FLAGS_save_model.empty()) {
       std::cout << "saved the model to " << FLAGS_save_model << "\n";

@@ -360,11 +360,15 @@ int Run(const std::string& name, const Problem& problem) {
                              &record.verify_starts, &error)) {
     return Fail(error);
   }
-  // What Solve would refuse is bad input: refused here, before any work and any output.
-  if (!CheckSolvable(problem, record.options, &error)) return Fail(OptionMessageAsFlag(error));
+  // What Solve would refuse is bad input: refused here, before any work and any output. The one
+  // LQR of the run serves the check, the solve and (through the summary) the assessment.
+  const LqrResult lqr = SolveLqr(problem);
+  if (!CheckSolvable(problem, record.options, &error, &lqr)) {
+    return Fail(OptionMessageAsFlag(error));
+  }
   if (!PrepareOutputs(&error)) return Fail(error);
 
-  if (!Solve(problem, record.options, &record.model, &record.summary)) {
+  if (!Solve(problem, record.options, &record.model, &record.summary, &lqr)) {
     std::cerr << "error: " << record.summary.message << "\n";
     return kSolveFailed;
   }

@@ -589,18 +589,19 @@ bool CheckSolvable(const Problem& problem, const SolverOptions& given, std::stri
 // the problem's domain and solves; with TrainingRegion::kTrajectories, then adds points around
 // the states the learned closed loop visits outside the domain and solves again, up to
 // options.region.rounds solves. On failure returns false with summary->message set; *model is
-// then unspecified.
+// then unspecified. lqr, if given, is the problem's (SolveLqr(problem)), solved here otherwise.
 template <typename Problem>
 bool Solve(const Problem& problem, const SolverOptions& given, ValueModel* model,
-           SolverSummary* summary) {
+           SolverSummary* summary, const LqrResult* given_lqr = nullptr) {
   constexpr int n = Problem::kNumStates;
   const SolverOptions options = given.ForDimension(n);
   *summary = SolverSummary();
   const internal::Stopwatch total;
   if (!options.IsValid(&summary->message)) return false;
   if (!ValidateProblem(problem, &summary->message)) return false;
-  // Solved once: every solve, closed-loop run and trajectory below uses this LQR.
-  const LqrResult lqr = SolveLqr(problem);
+  // Solved once (or the caller's): every solve, closed-loop run and trajectory below uses it.
+  LqrResult solved;
+  const LqrResult& lqr = internal::GivenOrSolvedLqr(problem, given_lqr, &solved);
   if (!CheckSolvable(problem, options, &summary->message, &lqr)) return false;
   const Eigen::VectorXd domain_lower = problem.domain.lower;
   const Eigen::VectorXd domain_upper = problem.domain.upper;
