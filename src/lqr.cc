@@ -104,4 +104,6 @@ LqrResult SolveLqr(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, const Eig
   return result;
 }
 
+Eigen::VectorXcd Eigenvalues(const Eigen::MatrixXd& a) { return a.eigenvalues(); }
+
 }  // namespace xtfc

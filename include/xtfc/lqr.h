@@ -44,6 +44,10 @@ struct LqrResult {
 LqrResult SolveLqr(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, const Eigen::MatrixXd& q,
                    const Eigen::MatrixXd& r);
 
+// The eigenvalues of a square matrix. Here rather than in the headers that need them: Eigen's
+// nonsymmetric eigensolver is compiled once, in the library, not in every user's translation unit.
+Eigen::VectorXcd Eigenvalues(const Eigen::MatrixXd& a);
+
 }  // namespace xtfc
 
 #endif  // XTFC_LQR_H_

@@ -53,7 +53,6 @@
 
 #include "Eigen/Cholesky"
 #include "Eigen/Core"
-#include "Eigen/Eigenvalues"
 #include "ceres/autodiff_cost_function.h"
 #include "ceres/problem.h"
 #include "ceres/solver.h"

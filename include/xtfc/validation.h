@@ -20,7 +20,6 @@
 #include <string>
 
 #include "Eigen/Core"
-#include "Eigen/Eigenvalues"
 #include "ceres/jet.h"
 #include "xtfc/hjb_residual.h"
 #include "xtfc/lqr.h"
@@ -164,7 +163,7 @@ StabilityReport CheckStability(const Problem& problem, const ValueModel& model,
     drift2 += xdot[i].a * xdot[i].a;
   }
   report.closed_loop_drift_at_origin = std::sqrt(drift2);
-  report.eigenvalues = jacobian.eigenvalues();
+  report.eigenvalues = Eigenvalues(jacobian);
   report.max_real_part = report.eigenvalues.real().maxCoeff();
 
   Jet vx[n];
