@@ -1,10 +1,13 @@
 #include "xtfc/cli.h"
 
+#include <signal.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
+#include <charconv>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -185,51 +188,207 @@ std::string BadChoice(const char* flag, const std::string& value, const char* ch
   return std::string("--") + flag + ": unknown value '" + value + "' (choices: " + choices + ")";
 }
 
-// Writes text to path via path.tmp.<pid>; the caller renames. Returns the temporary name.
-bool WriteTemporary(const std::string& path, const std::string& text, std::string* temporary,
-                    std::string* error) {
-  *temporary = path + ".tmp." + std::to_string(getpid());
-  std::ofstream out(*temporary, std::ios::binary | std::ios::trunc);
+namespace fs = std::filesystem;
+
+// Every file a driver or tool may write into --output_dir.
+constexpr const char* kOutputNames[] = {"summary.json",     "loss_history.csv",
+                                        "value_grid.csv",   "trajectories.csv",
+                                        "verification.csv", "verification.json"};
+
+// Leftovers are named "<prefix><pid>" or "<prefix>...-<pid>": those of processes that are gone
+// (a run killed while writing) are removed by the next writer to the same place.
+bool LeftoverOfGoneProcess(const std::string& name, const std::string& prefix) {
+  if (name.compare(0, prefix.size(), prefix) != 0) return false;
+  const size_t digits = name.find_last_not_of("0123456789");
+  if (digits == name.size() - 1 || digits + 1 < prefix.size()) return false;
+  long pid = 0;
+  const char* first = name.data() + digits + 1;
+  if (std::from_chars(first, name.data() + name.size(), pid).ec != std::errc() || pid <= 0 ||
+      pid == getpid()) {
+    return false;
+  }
+  return kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH;
+}
+
+void RemoveLeftovers(const fs::path& directory, const std::string& prefix,
+                     const fs::path& keep = {}) {
+  std::error_code code;
+  for (fs::directory_iterator it(directory, code), end; !code && it != end; it.increment(code)) {
+    if (it->path().filename() != keep &&
+        LeftoverOfGoneProcess(it->path().filename().string(), prefix)) {
+      std::error_code ignored;
+      fs::remove_all(it->path(), ignored);
+    }
+  }
+}
+
+bool WriteText(const fs::path& path, const std::string& text, std::string* error) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
   out << text;
   out.close();
   if (!out) {
-    std::remove(temporary->c_str());
-    *error = "cannot write " + *temporary + ": " + std::strerror(errno);
+    *error = "cannot write " + path.string() + ": " + std::strerror(errno);
+    std::error_code ignored;
+    fs::remove(path, ignored);
     return false;
   }
   return true;
+}
+
+std::string TemporaryName(const std::string& path) {
+  return path + ".tmp." + std::to_string(getpid());
 }
 
 // Writes every file or none: temporaries first, then renames. The directories are created here,
 // when there is something to write, so that a run that fails leaves no empty output directory.
 bool WriteAll(const std::vector<std::pair<std::string, std::string>>& files, std::string* error) {
   std::vector<std::string> temporaries;
+  const auto remove_temporaries = [&temporaries](size_t from) {
+    for (size_t k = from; k < temporaries.size(); ++k) std::remove(temporaries[k].c_str());
+  };
   for (const auto& [path, text] : files) {
-    const std::filesystem::path parent = std::filesystem::path(path).parent_path();
+    const fs::path parent = fs::path(path).parent_path();
     std::error_code code;
-    if (!parent.empty()) std::filesystem::create_directories(parent, code);
-    if (!parent.empty() && !std::filesystem::is_directory(parent, code)) {
-      for (const auto& t : temporaries) std::remove(t.c_str());
+    if (!parent.empty()) fs::create_directories(parent, code);
+    if (!parent.empty() && !fs::is_directory(parent, code)) {
+      remove_temporaries(0);
       *error = "cannot create the directory " + parent.string() +
                (code ? ": " + code.message() : std::string());
       return false;
     }
-    std::string temporary;
-    if (!WriteTemporary(path, text, &temporary, error)) {
-      for (const auto& t : temporaries) std::remove(t.c_str());
+    RemoveLeftovers(parent.empty() ? fs::path(".") : parent,
+                    fs::path(path).filename().string() + ".tmp.");
+    temporaries.push_back(TemporaryName(path));
+    if (!WriteText(temporaries.back(), text, error)) {
+      temporaries.pop_back();
+      remove_temporaries(0);
       return false;
     }
-    temporaries.push_back(temporary);
   }
   for (size_t i = 0; i < files.size(); ++i) {
     if (std::rename(temporaries[i].c_str(), files[i].first.c_str()) != 0) {
       *error = "cannot rename " + temporaries[i] + ": " + std::strerror(errno);
-      for (size_t k = i; k < temporaries.size(); ++k) std::remove(temporaries[k].c_str());
+      remove_temporaries(i);
       return false;
     }
   }
   return true;
 }
+
+// Replaces whatever is at `at` by a symbolic link to `target`, in one rename; the link is made
+// in the store first, so that a kill leaves nothing in the user's part of the directory.
+bool ReplaceBySymlink(const fs::path& target, const fs::path& at, const fs::path& store,
+                      std::string* error) {
+  const fs::path temporary =
+      store / ("tmp-" + at.filename().string() + "-" + std::to_string(getpid()));
+  std::error_code code;
+  fs::remove(temporary, code);
+  fs::create_symlink(target, temporary, code);
+  if (!code) fs::rename(temporary, at, code);
+  if (code) {
+    std::error_code ignored;
+    fs::remove(temporary, ignored);
+    *error = "cannot link " + at.string() + ": " + code.message();
+    return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+bool PublishOutputSet(const std::string& directory,
+                      const std::vector<std::pair<std::string, std::string>>& files,
+                      std::string* error) {
+  const fs::path root = directory;
+  const fs::path store = root / kOutputStore;
+  const fs::path current = store / "current";
+  std::error_code code;
+  fs::create_directories(store, code);
+  if (!fs::is_directory(store, code)) {
+    *error = "cannot create the directory " + store.string() +
+             (code ? ": " + code.message() : std::string());
+    return false;
+  }
+  // A published set's run is never a leftover, whether or not its process still runs.
+  const fs::path published = fs::read_symlink(current, code);
+  RemoveLeftovers(store, "run-", code ? fs::path() : published);
+  RemoveLeftovers(store, "tmp-");
+  const auto now = std::chrono::system_clock::now().time_since_epoch();
+  const std::string run =
+      "run-" + std::to_string(std::chrono::duration_cast<std::chrono::nanoseconds>(now).count()) +
+      "-" + std::to_string(getpid());
+  const fs::path staged = store / run;
+  const auto fail = [&](const std::string& message) {
+    std::error_code ignored;
+    fs::remove_all(staged, ignored);
+    *error = message;
+    return false;
+  };
+  if (!fs::create_directory(staged, code)) {
+    return fail("cannot create the directory " + staged.string() + ": " + code.message());
+  }
+  for (const auto& [name, text] : files) {
+    CHECK(!name.empty() && name.find('/') == std::string::npos && name != kOutputStore) << name;
+    if (!WriteText(staged / name, text, error)) return fail(*error);
+  }
+
+  // The set published now, if any. A directory written before output sets were published this
+  // way holds plain files: they are adopted as that set first (hard links, so nothing a reader
+  // sees changes), so that replacing each by its link below changes nothing either.
+  fs::path previous = fs::read_symlink(current, code);
+  if (code) {
+    previous.clear();
+    const std::string adopted = "run-0-" + std::to_string(getpid());
+    fs::create_directory(store / adopted, code);
+    for (const auto& [name, text] : files) {
+      const fs::path file = root / name;
+      if (!fs::is_regular_file(fs::symlink_status(file, code))) continue;
+      fs::create_hard_link(file, store / adopted / name, code);
+      if (code) fs::copy_file(file, store / adopted / name, code);
+      if (code) return fail("cannot keep " + file.string() + ": " + code.message());
+    }
+    if (!ReplaceBySymlink(adopted, current, store, error)) return fail(*error);
+    previous = adopted;
+  }
+
+  // Each output is a link through "current": made once, then every later set is published by
+  // swapping that one link.
+  for (const auto& [name, text] : files) {
+    const fs::path link = root / name;
+    const fs::path target = fs::path(kOutputStore) / "current" / name;
+    if (fs::is_symlink(fs::symlink_status(link, code)) && fs::read_symlink(link, code) == target) {
+      continue;
+    }
+    if (fs::is_directory(fs::symlink_status(link, code))) {
+      return fail(link.string() + " is a directory");
+    }
+    if (!ReplaceBySymlink(target, link, store, error)) return fail(*error);
+  }
+  // The one step: after it every link reads this run's file, before it the previous run's.
+  if (!ReplaceBySymlink(run, current, store, error)) return fail(*error);
+
+  // Tidying: a kill from here on leaves at most the previous set's directory, which the next
+  // run removes. The previous set's outputs that this run did not write now read nothing; their
+  // links go.
+  if (!previous.empty() && previous != run) {
+    for (fs::directory_iterator it(store / previous, code), end; !code && it != end;
+         it.increment(code)) {
+      const std::string name = it->path().filename().string();
+      const bool written = std::any_of(files.begin(), files.end(),
+                                       [&name](const auto& file) { return file.first == name; });
+      std::error_code ignored;
+      if (!written && fs::read_symlink(root / name, ignored) ==
+                          fs::path(kOutputStore) / "current" / name) {
+        fs::remove(root / name, ignored);
+      }
+    }
+    std::error_code ignored;
+    fs::remove_all(store / previous, ignored);
+  }
+  return true;
+}
+
+namespace {
 
 nlohmann::json NumberOrNull(bool known, double value) {
   if (!known || !std::isfinite(value)) return nullptr;
@@ -776,11 +935,10 @@ int ReportVerification(const std::string& title, const VerificationReport& repor
             << " starts, " << f.seconds << " s\n"
             << VerificationStatistics(f);
   if (!FLAGS_output_dir.empty()) {
-    const std::string dir = FLAGS_output_dir + "/";
-    if (!WriteFilesAtomically(
-            {{dir + "verification.csv", VerificationCsv(report, num_states)},
-             {dir + "verification.json", VerificationSummaryJson(report, options)}},
-            &error)) {
+    if (!PublishOutputSet(FLAGS_output_dir,
+                          {{"verification.csv", VerificationCsv(report, num_states)},
+                           {"verification.json", VerificationSummaryJson(report, options)}},
+                          &error)) {
       return Fail("--output_dir: " + error);
     }
   }
@@ -1389,6 +1547,20 @@ bool CheckWritableFile(const std::string& flag, const std::string& path, std::st
   return true;
 }
 
+namespace {
+
+// Whether --save_model's file is one of the output set's (then it is published with it).
+bool SavesModelIntoOutputDir() {
+  namespace fs = std::filesystem;
+  if (FLAGS_output_dir.empty() || FLAGS_save_model.empty()) return false;
+  const fs::path path = FLAGS_save_model;
+  const fs::path parent = path.has_parent_path() ? path.parent_path() : fs::path(".");
+  std::error_code code;
+  return fs::weakly_canonical(parent, code) == fs::weakly_canonical(FLAGS_output_dir, code);
+}
+
+}  // namespace
+
 bool PrepareOutputs(std::string* error) {
   namespace fs = std::filesystem;
   // Everything is checked before anything is created, so bad input leaves nothing behind; the
@@ -1417,18 +1589,41 @@ bool PrepareOutputs(std::string* error) {
       return false;
     }
   }
-  if (!FLAGS_save_model.empty()) {
-    const fs::path path = FLAGS_save_model;
-    const fs::path parent = path.has_parent_path() ? path.parent_path() : fs::path(".");
-    const bool in_output_dir =
-        !dir.empty() && fs::weakly_canonical(parent, code) == fs::weakly_canonical(dir, code);
-    // The output directory, checked above, may not exist yet: there only a directory in the
-    // model's place is in the way.
-    if (in_output_dir && fs::is_directory(path, code)) {
-      *error = "--save_model: " + FLAGS_save_model + " is a directory";
+  const auto in_the_way = [&dir, &code](const std::string& name) {
+    return fs::is_directory(fs::symlink_status(dir / name, code));
+  };
+  if (!dir.empty()) {
+    for (const char* name : kOutputNames) {
+      if (in_the_way(name)) {
+        *error = "--output_dir: " + (dir / name).string() + " is a directory";
+        return false;
+      }
+    }
+    const fs::path store = dir / kOutputStore;
+    if (fs::exists(fs::symlink_status(store, code)) && !in_the_way(kOutputStore)) {
+      *error = "--output_dir: " + store.string() + " is not a directory";
       return false;
     }
-    if (!in_output_dir && !CheckWritableFile("save_model", FLAGS_save_model, error)) return false;
+  }
+  if (!FLAGS_save_model.empty()) {
+    // The output directory, checked above, may not exist yet: there only a directory in the
+    // model's place, or a name the set has, is in the way.
+    if (SavesModelIntoOutputDir()) {
+      const std::string name = fs::path(FLAGS_save_model).filename().string();
+      const bool taken = name == kOutputStore ||
+                         std::find(std::begin(kOutputNames), std::end(kOutputNames), name) !=
+                             std::end(kOutputNames);
+      if (taken) {
+        *error = "--save_model: " + name + " is one of --output_dir's own files";
+        return false;
+      }
+      if (in_the_way(name)) {
+        *error = "--save_model: " + FLAGS_save_model + " is a directory";
+        return false;
+      }
+    } else if (!CheckWritableFile("save_model", FLAGS_save_model, error)) {
+      return false;
+    }
   }
   // The directory itself is created when the outputs are written (WriteAll).
   return true;
@@ -1551,20 +1746,21 @@ int Report(const RunRecord& r) {
               << ")\n";
   }
 
-  // One set, the saved model included: every file is written to a temporary first and only then
-  // are they renamed into place, summary.json last, so that a complete set is one whose
-  // summary.json is this run's.
+  // One set, the saved model included when it is saved into the output directory, published in
+  // one step. A model saved elsewhere is its own file, renamed into place before the set.
   std::vector<std::pair<std::string, std::string>> files;
-  const std::string dir = FLAGS_output_dir + "/";
   if (!FLAGS_output_dir.empty()) {
-    files = {{dir + "loss_history.csv", LossHistoryCsv(s)}, {dir + "value_grid.csv", ValueGridCsv(r)}};
+    files = {{"loss_history.csv", LossHistoryCsv(s)}, {"value_grid.csv", ValueGridCsv(r)}};
     if (r.assessment.closed_loop.report.trajectories > 0) {
-      files.push_back({dir + "trajectories.csv", TrajectoriesCsv(r)});
+      files.push_back({"trajectories.csv", TrajectoriesCsv(r)});
     }
     if (r.verify_starts.rows() > 0) {
-      files.push_back({dir + "verification.csv", VerificationCsv(r.assessment.verification, r.num_states)});
+      files.push_back({"verification.csv", VerificationCsv(r.assessment.verification, r.num_states)});
     }
+    files.push_back({"summary.json", SummaryJson(r)});
   }
+  const size_t outputs = files.size();
+  std::string error;
   if (!FLAGS_save_model.empty()) {
     SavedModel saved;
     saved.problem = r.problem;
@@ -1576,22 +1772,17 @@ int Report(const RunRecord& r) {
     saved.training_upper = s.training_upper;
     saved.num_controls = r.num_controls;
     saved.model = r.model;
-    files.push_back({FLAGS_save_model, ModelText(saved)});
-  }
-  if (!FLAGS_output_dir.empty()) files.push_back({dir + "summary.json", SummaryJson(r)});
-  if (!files.empty()) {
-    std::string error;
-    if (!WriteAll(files, &error)) {
-      return Fail((FLAGS_output_dir.empty() ? "--save_model: " : "--output_dir: ") + error);
-    }
-    if (!FLAGS_output_dir.empty()) {
-      const size_t outputs = files.size() - (FLAGS_save_model.empty() ? 0 : 1);
-      std::cout << "wrote " << outputs << " files to " << dir << "\n";
-    }
-    if (!FLAGS_save_model.empty()) {
-      std::cout << "saved the model to " << FLAGS_save_model << "\n";
+    if (SavesModelIntoOutputDir()) {
+      files.push_back({std::filesystem::path(FLAGS_save_model).filename().string(), ModelText(saved)});
+    } else if (!WriteAll({{FLAGS_save_model, ModelText(saved)}}, &error)) {
+      return Fail("--save_model: " + error);
     }
   }
+  if (!files.empty() && !PublishOutputSet(FLAGS_output_dir, files, &error)) {
+    return Fail("--output_dir: " + error);
+  }
+  if (outputs > 0) std::cout << "wrote " << outputs << " files to " << FLAGS_output_dir << "/\n";
+  if (!FLAGS_save_model.empty()) std::cout << "saved the model to " << FLAGS_save_model << "\n";
   return verdict.code;
 }
 

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <iomanip>
 #include <limits>
+#include <map>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -118,8 +119,11 @@ TEST_F(DriverTest, DoubleIntegratorDefaultsWriteEveryOutput) {
   EXPECT_EQ(grid.rfind("x1,x2,V,V_exact,abs_error,residual\n", 0), 0u);
   EXPECT_EQ(std::count(grid.begin(), grid.end(), '\n'), 101 * 101 + 1);
   EXPECT_TRUE(fs::exists(out / "trajectories.csv"));
-  // Nothing but the four files: no temporaries left behind.
-  EXPECT_EQ(std::distance(fs::directory_iterator(out), fs::directory_iterator()), 4);
+  // Nothing but the four outputs and the store that holds their one published set: no
+  // temporaries left behind.
+  EXPECT_EQ(std::distance(fs::directory_iterator(out), fs::directory_iterator()), 5);
+  EXPECT_EQ(std::distance(fs::directory_iterator(out / ".xtfc"), fs::directory_iterator()), 2);
+  EXPECT_EQ(fs::read_symlink(out / "summary.json"), fs::path(".xtfc/current/summary.json"));
 }
 
 // One row per Ceres iteration, with that iteration's own time and CG iterations.
@@ -337,6 +341,111 @@ TEST_F(DriverTest, UnwritableOutputDirectory) {
 
 nlohmann::json Summary(const fs::path& dir) {
   return nlohmann::json::parse(Slurp(dir / "summary.json"));
+}
+
+// A CSV without its timing columns (headers ending in "seconds"), which differ from run to run.
+std::string WithoutTimings(const std::string& csv) {
+  std::istringstream in(csv);
+  std::string line, out;
+  std::vector<bool> timing;
+  while (std::getline(in, line)) {
+    std::istringstream cells(line);
+    std::string cell;
+    for (size_t k = 0; std::getline(cells, cell, ','); ++k) {
+      if (timing.size() <= k) timing.push_back(cell.size() >= 7 &&
+                                               cell.compare(cell.size() - 7, 7, "seconds") == 0);
+      if (!timing[k]) out += cell + ",";
+    }
+    out += "\n";
+  }
+  return out;
+}
+
+// What a reader of an output directory sees, the store aside: each file's name and what tells
+// one run's file from another's (a CSV without its timings, summary.json's seed, a model as it
+// is). A link that leads nowhere is no file.
+std::map<std::string, std::string> VisibleFiles(const fs::path& dir) {
+  std::map<std::string, std::string> files;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    const std::string name = entry.path().filename().string();
+    if (name == ".xtfc" || !fs::exists(entry.path())) continue;
+    const std::string text = Slurp(entry.path());
+    if (name == "summary.json") {
+      files[name] = nlohmann::json::parse(text)["settings"]["seed"].dump();
+    } else if (entry.path().extension() == ".csv") {
+      files[name] = WithoutTimings(text);
+    } else {
+      files[name] = text;
+    }
+  }
+  return files;
+}
+
+// Run B publishes into a directory that holds run A's set, its model included; B writes one more
+// file and has another seed. Killed at each step that changes the directory (found by tracing a
+// whole run of B), it leaves A's set or B's, never a mix, and the next run removes what the
+// killed one left.
+TEST_F(DriverTest, KilledRunLeavesOneWholeSet) {
+  const fs::path out = dir_ / "out", pristine = dir_ / "a";
+  // The gradient constraint makes the seed matter (the Hessian one gives beta = 0 at any seed).
+  const std::string small = " --num_hidden=20 --num_points=100 --max_num_iterations=20 "
+                            "--mc_trajectories=1 --policy_iterations=0 --rollout_starts=0 "
+                            "--origin_constraint=value_and_gradient ";
+  const auto args = [&small](const fs::path& d, const std::string& more) {
+    return small + more + " --output_dir=" + d.string() + " --save_model=" +
+           (d / "model.json").string();
+  };
+  ASSERT_EQ(Run(XTFC_DOUBLE_INTEGRATOR, args(pristine, "--seed=1")).code, 0);
+  const std::string run_b = args(out, "--seed=2 --verify_starts=2");
+  const auto restore = [&] {
+    fs::remove_all(out);
+    fs::copy(pristine, out, fs::copy_options::recursive | fs::copy_options::copy_symlinks);
+  };
+  const auto a = VisibleFiles(pristine);
+  ASSERT_EQ(a.size(), 5u);
+
+  // B traced whole: the steps, each as (system call, its count so far).
+  restore();
+  const fs::path trace = dir_ / "trace";
+  const std::string calls =
+      "mkdir,mkdirat,rename,renameat,renameat2,link,linkat,symlink,symlinkat,unlink,unlinkat,rmdir";
+  Result r = Run("strace", "-qq -o " + trace.string() + " -e trace=" + calls + " " +
+                               XTFC_DOUBLE_INTEGRATOR + " " + run_b);
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto b = VisibleFiles(out);
+  ASSERT_EQ(b.size(), 6u);
+  for (const char* name : {"value_grid.csv", "trajectories.csv", "model.json", "summary.json"}) {
+    ASSERT_TRUE(a.at(name) != b.at(name)) << name << " does not tell A from B";
+  }
+  std::vector<std::pair<std::string, int>> steps;
+  std::map<std::string, int> seen;
+  std::ifstream lines(trace);
+  for (std::string line; std::getline(lines, line);) {
+    const size_t paren = line.find('(');
+    if (paren == std::string::npos || line.rfind("+++", 0) == 0 || line.rfind("---", 0) == 0) {
+      continue;
+    }
+    const std::string call = line.substr(0, paren);
+    steps.push_back({call, ++seen[call]});
+  }
+  ASSERT_GE(steps.size(), 8u);
+
+  for (const auto& [call, count] : steps) {
+    const std::string at = call + " #" + std::to_string(count);
+    restore();
+    r = Run("strace", "-qq -o /dev/null -e inject=" + call +
+                          ":signal=KILL:when=" + std::to_string(count) + " " +
+                          XTFC_DOUBLE_INTEGRATOR + " " + run_b);
+    ASSERT_NE(r.code, 0) << "not killed at " << at;
+    const auto seen_now = VisibleFiles(out);
+    EXPECT_TRUE(seen_now == a || seen_now == b) << "killed at " << at << ": a mixed set";
+    // Whatever the kill left, the next run publishes its whole set and leaves one run stored.
+    ASSERT_EQ(Run(XTFC_DOUBLE_INTEGRATOR, run_b).code, 0) << at;
+    const auto again = VisibleFiles(out);
+    EXPECT_TRUE(again == b) << at;
+    EXPECT_EQ(std::distance(fs::directory_iterator(out / ".xtfc"), fs::directory_iterator()), 2)
+        << "leftovers after a kill at " << at;
+  }
 }
 
 // The paper's Problem 3 with the driver's defaults: every one of the 200 Monte Carlo starts (and

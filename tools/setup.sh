@@ -10,6 +10,7 @@ packages=(
   libopenblas-dev liblapack-dev libgtest-dev libgmock-dev
   nlohmann-json3-dev libboost-dev
   python3 python3-matplotlib python3-numpy
+  strace
 )
 
 missing=()

@@ -7,7 +7,7 @@
 // saved model of the same problem instead. Run owns the solver flags, named as Ceres names them,
 // validates every flag before any work, solves, validates the result on held-out points, prints
 // a one-screen summary and, with --output_dir, writes summary.json, loss_history.csv and
-// value_grid.csv, each through a temporary file renamed into place only after everything worked.
+// value_grid.csv, published as one set after everything worked (PublishOutputSet).
 // With --x0 / --mc_trajectories it also simulates the closed loop under the learned, LQR and
 // (where known) exact policies (trajectories.csv), with --verify_starts it checks V and the closed
 // loop against trajectory optimisation, and --save_model writes the trained model.
@@ -71,6 +71,22 @@ bool WriteFileAtomically(const std::string& path, const std::string& text, std::
 // The same for several (path, text) files: every temporary first, then the renames.
 bool WriteFilesAtomically(const std::vector<std::pair<std::string, std::string>>& files,
                           std::string* error);
+
+// Where an output directory keeps its published sets: <directory>/.xtfc/run-<id>/ holds one
+// run's files, <directory>/.xtfc/current links to the published one, and each output
+// <directory>/<name> is a link to .xtfc/current/<name>.
+inline constexpr char kOutputStore[] = ".xtfc";
+
+// Publishes (name, text) files into directory (created if needed) as one set, in one step: the
+// files are written to a new run directory, then the "current" link is swapped to it by one
+// rename. A reader, and a process killed at any moment, sees the whole previous set or the whole
+// new one; the previous set's outputs that this one does not have disappear with it. Leftovers
+// of killed runs are removed by the next publish. Other files in the directory are not touched;
+// a plain file in an output's place (a directory written before sets were published this way) is
+// adopted as the previous set first. Names are plain file names.
+bool PublishOutputSet(const std::string& directory,
+                      const std::vector<std::pair<std::string, std::string>>& files,
+                      std::string* error);
 
 // Comma-separated doubles; false with a reason on malformed input.
 bool ParseList(const std::string& text, std::vector<double>* values, std::string* error);
@@ -327,8 +343,8 @@ bool VerificationFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& 
 // starts in the domain.
 bool StartsFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
                      PointMatrix* starts, std::string* error);
-// Creates --output_dir if needed and checks it and --save_model's directory are writable
-// (before any work is done).
+// Checks, before any work is done, that --output_dir can be created or written (no directory in
+// an output's place) and that --save_model can be written; creates nothing.
 bool PrepareOutputs(std::string* error);
 // A file that --flag will write once the work is done: refused now unless its directory exists
 // and is writable and the path is not a directory.
