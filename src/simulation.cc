@@ -2,6 +2,8 @@
 
 #include <sstream>
 
+#include "boost/numeric/odeint.hpp"
+
 namespace xtfc {
 
 bool SimulationOptions::IsValid(std::string* error) const {
@@ -29,6 +31,86 @@ bool SimulationOptions::IsValid(std::string* error) const {
 }
 
 namespace internal {
+
+Trajectory IntegrateAdaptive(int n, int m, const ClosedLoopRate& rate, const Controller& controller,
+                             const double* x0, const SimulationOptions& options) {
+  namespace odeint = boost::numeric::odeint;
+  using State = std::vector<double>;
+  auto dynamics = [&rate](const State& s, State& dsdt, double /*t*/) { rate(s.data(), dsdt.data()); };
+
+  Trajectory trajectory;
+  std::vector<double> u(m);
+  auto observe = [&](const State& s, double t) {
+    controller(s.data(), u.data());
+    trajectory.t.push_back(t);
+    trajectory.x.insert(trajectory.x.end(), s.begin(), s.begin() + n);
+    trajectory.u.insert(trajectory.u.end(), u.begin(), u.end());
+    trajectory.cost.push_back(s[n]);
+    for (double v : s) trajectory.finite = trajectory.finite && std::isfinite(v);
+  };
+
+  State s(n + 1, 0.0);
+  std::copy(x0, x0 + n, s.begin());
+  auto stepper = odeint::make_dense_output(options.abs_tolerance, options.rel_tolerance,
+                                           odeint::runge_kutta_dopri5<State>());
+  // Sampled on the output grid from the dense output; a non-finite state ends the run, since the
+  // adaptive stepper would otherwise shrink its step for ever.
+  const int steps = static_cast<int>(std::llround(options.horizon / options.output_step));
+  observe(s, 0.0);
+  stepper.initialize(s, 0.0, options.output_step);
+  int taken = 0;
+  State sample(n + 1);
+  for (int k = 1; k <= steps && trajectory.finite; ++k) {
+    const double t = k * options.output_step;
+    while (stepper.current_time() < t && taken < options.max_steps) {
+      stepper.do_step(dynamics);
+      ++taken;
+    }
+    if (stepper.current_time() < t) {
+      trajectory.completed = false;
+      break;
+    }
+    stepper.calc_state(t, sample);
+    observe(sample, t);
+  }
+  trajectory.completed = trajectory.completed && trajectory.finite;
+  return trajectory;
+}
+
+Trajectory IntegrateOnMesh(int n, int m, const ClosedLoopRate& rate, const Controller& controller,
+                           const double* x0, const std::vector<double>& t, int substeps,
+                           double bound) {
+  namespace odeint = boost::numeric::odeint;
+  using State = std::vector<double>;
+  auto dynamics = [&rate](const State& s, State& dsdt, double /*t*/) { rate(s.data(), dsdt.data()); };
+  Trajectory trajectory;
+  State s(n + 1, 0.0);
+  std::copy(x0, x0 + n, s.begin());
+  std::vector<double> u(m);
+  auto observe = [&](double time) {
+    controller(s.data(), u.data());
+    trajectory.t.push_back(time);
+    trajectory.x.insert(trajectory.x.end(), s.begin(), s.begin() + n);
+    trajectory.u.insert(trajectory.u.end(), u.begin(), u.end());
+    trajectory.cost.push_back(s[n]);
+  };
+  odeint::runge_kutta4<State> stepper;
+  if (t.empty()) return trajectory;
+  observe(t[0]);
+  for (size_t k = 0; k + 1 < t.size(); ++k) {
+    const double h = (t[k + 1] - t[k]) / substeps;
+    for (int j = 0; j < substeps; ++j) stepper.do_step(dynamics, s, t[k] + j * h, h);
+    bool inside = true;
+    for (int i = 0; i <= n; ++i) trajectory.finite = trajectory.finite && std::isfinite(s[i]);
+    for (int i = 0; i < n; ++i) inside = inside && std::abs(s[i]) <= bound;
+    if (!trajectory.finite || !inside) {
+      trajectory.completed = false;
+      return trajectory;
+    }
+    observe(t[k + 1]);
+  }
+  return trajectory;
+}
 
 double Norm(const double* x, int n) {
   double s = 0;

@@ -22,7 +22,6 @@
 #include <vector>
 
 #include "Eigen/Core"
-#include "boost/numeric/odeint.hpp"
 #include "xtfc/lqr.h"
 #include "xtfc/policy.h"
 #include "xtfc/problem.h"
@@ -86,56 +85,28 @@ void ClosedLoopWithCost(const Problem& problem, const ControlLaw<Problem::kNumCo
 }
 }  // namespace internal
 
+namespace internal {
+// The integrators proper, compiled once in the library (Boost.Odeint stays out of the headers):
+// rate(s, dsdt) is the closed loop with its running cost as the extra state n, controller(x, u)
+// gives the u recorded beside each sample.
+using ClosedLoopRate = std::function<void(const double* s, double* dsdt)>;
+Trajectory IntegrateAdaptive(int n, int m, const ClosedLoopRate& rate, const Controller& controller,
+                             const double* x0, const SimulationOptions& options);
+Trajectory IntegrateOnMesh(int n, int m, const ClosedLoopRate& rate, const Controller& controller,
+                           const double* x0, const std::vector<double>& t, int substeps,
+                           double bound);
+}  // namespace internal
+
 template <typename Problem>
 Trajectory Simulate(const Problem& problem, const Controller& controller, const double* x0,
                     const SimulationOptions& options) {
-  constexpr int n = Problem::kNumStates;
-  constexpr int m = Problem::kNumControls;
-  namespace odeint = boost::numeric::odeint;
-  using State = std::vector<double>;
-  const ControlLaw<m> law = MakeControlLaw(problem);
-
-  auto dynamics = [&](const State& s, State& dsdt, double /*t*/) {
-    internal::ClosedLoopWithCost(problem, law, controller, s.data(), dsdt.data());
-  };
-
-  Trajectory trajectory;
-  auto observe = [&](const State& s, double t) {
-    double u[m];
-    controller(s.data(), u);
-    trajectory.t.push_back(t);
-    trajectory.x.insert(trajectory.x.end(), s.begin(), s.begin() + n);
-    trajectory.u.insert(trajectory.u.end(), u, u + m);
-    trajectory.cost.push_back(s[n]);
-    for (double v : s) trajectory.finite = trajectory.finite && std::isfinite(v);
-  };
-
-  State s(n + 1, 0.0);
-  std::copy(x0, x0 + n, s.begin());
-  auto stepper = odeint::make_dense_output(options.abs_tolerance, options.rel_tolerance,
-                                           odeint::runge_kutta_dopri5<State>());
-  // integrate_const samples on the output grid; a non-finite state ends the run, since the
-  // adaptive stepper would otherwise shrink its step for ever.
-  const int steps = static_cast<int>(std::llround(options.horizon / options.output_step));
-  observe(s, 0.0);
-  stepper.initialize(s, 0.0, options.output_step);
-  int taken = 0;
-  for (int k = 1; k <= steps && trajectory.finite; ++k) {
-    const double t = k * options.output_step;
-    while (stepper.current_time() < t && taken < options.max_steps) {
-      stepper.do_step(dynamics);
-      ++taken;
-    }
-    if (stepper.current_time() < t) {
-      trajectory.completed = false;
-      break;
-    }
-    State sample(n + 1);
-    stepper.calc_state(t, sample);
-    observe(sample, t);
-  }
-  trajectory.completed = trajectory.completed && trajectory.finite;
-  return trajectory;
+  const ControlLaw<Problem::kNumControls> law = MakeControlLaw(problem);
+  return internal::IntegrateAdaptive(
+      Problem::kNumStates, Problem::kNumControls,
+      [&](const double* s, double* dsdt) {
+        internal::ClosedLoopWithCost(problem, law, controller, s, dsdt);
+      },
+      controller, x0, options);
 }
 
 // The closed loop x' = A(x) + B(x) c(x) and its running cost by fixed-step RK4 (Boost.Odeint's
@@ -147,41 +118,13 @@ template <typename Problem, typename Control>
 Trajectory SimulateOnMesh(const Problem& problem, const Control& controller, const double* x0,
                           const std::vector<double>& t, int substeps,
                           double bound = std::numeric_limits<double>::infinity()) {
-  constexpr int n = Problem::kNumStates;
-  constexpr int m = Problem::kNumControls;
-  namespace odeint = boost::numeric::odeint;
-  using State = std::array<double, n + 1>;
-  const ControlLaw<m> law = MakeControlLaw(problem);
-  auto dynamics = [&](const State& s, State& dsdt, double /*t*/) {
-    internal::ClosedLoopWithCost(problem, law, controller, s.data(), dsdt.data());
-  };
-  Trajectory trajectory;
-  State s{};
-  std::copy(x0, x0 + n, s.begin());
-  auto observe = [&](double time) {
-    double u[m];
-    controller(s.data(), u);
-    trajectory.t.push_back(time);
-    trajectory.x.insert(trajectory.x.end(), s.begin(), s.begin() + n);
-    trajectory.u.insert(trajectory.u.end(), u, u + m);
-    trajectory.cost.push_back(s[n]);
-  };
-  odeint::runge_kutta4<State> stepper;
-  if (t.empty()) return trajectory;
-  observe(t[0]);
-  for (size_t k = 0; k + 1 < t.size(); ++k) {
-    const double h = (t[k + 1] - t[k]) / substeps;
-    for (int j = 0; j < substeps; ++j) stepper.do_step(dynamics, s, t[k] + j * h, h);
-    bool inside = true;
-    for (int i = 0; i <= n; ++i) trajectory.finite = trajectory.finite && std::isfinite(s[i]);
-    for (int i = 0; i < n; ++i) inside = inside && std::abs(s[i]) <= bound;
-    if (!trajectory.finite || !inside) {
-      trajectory.completed = false;
-      return trajectory;
-    }
-    observe(t[k + 1]);
-  }
-  return trajectory;
+  const ControlLaw<Problem::kNumControls> law = MakeControlLaw(problem);
+  return internal::IntegrateOnMesh(
+      Problem::kNumStates, Problem::kNumControls,
+      [&](const double* s, double* dsdt) {
+        internal::ClosedLoopWithCost(problem, law, controller, s, dsdt);
+      },
+      [&](const double* x, double* u) { controller(x, u); }, x0, t, substeps, bound);
 }
 
 // The learned policy as a Controller.
