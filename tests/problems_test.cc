@@ -223,6 +223,10 @@ TYPED_TEST(ProblemTest, SameSeedSameBeta) {
   options.model.num_hidden = 40;
   options.num_points = 100;
   options.ceres.max_num_iterations = 5;
+  // Every step runs, the closed-loop ones (the training region, and the rollout fit where the
+  // HJB does not already hold) on a few starts: their draws are seeded too.
+  options.region.starts = 6;
+  options.rollouts.starts = 6;
   // With the default Hessian constraint the quadratic closed forms need beta = 0 whatever the
   // seed; the gradient constraint makes the features, and so the seed, matter.
   options.model.origin_constraint = OriginConstraint::kValueAndGradient;
@@ -230,6 +234,7 @@ TYPED_TEST(ProblemTest, SameSeedSameBeta) {
   SolverSummary sa, sb;
   ASSERT_TRUE(Solve(problem, options, &a, &sa)) << sa.message;
   ASSERT_TRUE(Solve(problem, options, &b, &sb)) << sb.message;
+  EXPECT_GT(sa.region_trajectories, 0);
   EXPECT_EQ(a.beta(), b.beta());
   options.model.seed += 1;
   ASSERT_TRUE(Solve(problem, options, &b, &sb));
