@@ -15,8 +15,10 @@ option(XTFC_BUILD_DRIVERS "Build the problem drivers and tools" ON)
 # (README, "Sanitizers"). Any finding ends the program with a non-zero exit.
 option(XTFC_SANITIZE "Build with -fsanitize=address,undefined" OFF)
 if(XTFC_SANITIZE)
+  # -O1, after the build type's -O3: the sanitizers' checks multiply the optimiser's work on
+  # Ceres' Jets and Eigen's expressions, and -O1 is what the sanitizers' own documentation uses.
   add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=all
-                      -fno-omit-frame-pointer)
+                      -fno-omit-frame-pointer -O1)
   add_link_options(-fsanitize=address,undefined)
   # Under ASan Eigen stops trusting malloc's 16-byte alignment and frees through its own offset
   # header, while Debian's libceres, built without ASan, allocates Eigen matrices with plain
