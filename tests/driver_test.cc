@@ -331,6 +331,22 @@ TEST_F(DriverTest, UnwritableOutputDirectory) {
   r = Run(XTFC_NONLINEAR, "--output_dir=" + (dir_ / "file" / "deeper").string());
   EXPECT_EQ(r.code, 1);
   EXPECT_EQ(r.err.rfind("error: --output_dir", 0), 0u) << r.err;
+  // What the set would be published over: a directory in an output's place, the store taken by a
+  // file, a model named like one of the set's files. Refused before any work; nothing created.
+  fs::create_directories(dir_ / "taken" / "summary.json");
+  r = Run(XTFC_NONLINEAR, "--output_dir=" + (dir_ / "taken").string());
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("summary.json is a directory"), std::string::npos) << r.err;
+  fs::create_directories(dir_ / "store");
+  std::ofstream(dir_ / "store" / ".xtfc") << "x";
+  r = Run(XTFC_NONLINEAR, "--output_dir=" + (dir_ / "store").string());
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find(".xtfc is not a directory"), std::string::npos) << r.err;
+  r = Run(XTFC_NONLINEAR, "--output_dir=" + (dir_ / "new").string() +
+                              " --save_model=" + (dir_ / "new" / "value_grid.csv").string());
+  EXPECT_EQ(r.code, 1);
+  EXPECT_EQ(r.err, "error: --save_model: value_grid.csv is one of --output_dir's own files\n");
+  EXPECT_FALSE(fs::exists(dir_ / "new"));
   if (geteuid() != 0) {  // root writes anywhere
     fs::create_directories(dir_ / "locked");
     fs::permissions(dir_ / "locked", fs::perms::owner_read | fs::perms::owner_exec);

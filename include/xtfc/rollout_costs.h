@@ -36,16 +36,17 @@ namespace xtfc {
 
 struct RolloutOptions {
   // Closed-loop starts spread over the domain (SpreadPoints: its corners first). 0 turns the
-  // rollout fit off. 200 (12 states each) brought the worst verified V error of the limited
-  // Problem 2 from 5.9e-4 at 64 to 4.2e-4 (README, "Accuracy where no closed form exists").
+  // rollout fit off. The worst verified V error falls with more starts; the README ("Accuracy
+  // where no closed form exists") has the measurement behind 200.
   int starts = 200;
   // Fits in all; each simulates the last model's closed loop and refits. A fit is kept only if
   // V and its closed loop agree better afterwards (see Solve).
   int rounds = 3;
   // The data residuals are weight * rms(r) * (V(x_k) - J_k) / J_k, over the K states: relative
   // value errors, at the scale of the HJB residuals and with the same total weight times
-  // weight^2. Where the features cannot make both residuals zero, the larger weight wins; 100
-  // beat 10 on the pendulum under both limits (median V error 8e-5 against 1.5e-4).
+  // weight^2. Where the features cannot make both residuals zero, the larger weight wins: the
+  // value data should, since they carry what the HJB residual misses (the README compares 100
+  // with 10 on the pendulum).
   double weight = 100;
   // States kept per trajectory, where its cost-to-go has fallen to J0, J0 q, J0 q^2, ... with
   // q^(per_trajectory - 1) = 1e-3: from the start to deep inside the linear region, where the
