@@ -332,28 +332,44 @@ bool PublishOutputSet(const std::string& directory,
     if (!WriteText(staged / name, text, error)) return fail(*error);
   }
 
+  // Every name that gets a link: this set's, and those of an adopted set.
+  std::vector<std::string> names;
+  for (const auto& file : files) names.push_back(file.first);
+
   // The set published now, if any. A directory written before output sets were published this
-  // way holds plain files: they are adopted as that set first (hard links, so nothing a reader
-  // sees changes), so that replacing each by its link below changes nothing either.
+  // way holds plain files (outputs, and a model of the same name as this one's): they are adopted
+  // as that set first (hard links, so nothing a reader sees changes), so that replacing each by
+  // its link below changes nothing either.
   fs::path previous = fs::read_symlink(current, code);
   if (code) {
     previous.clear();
     const std::string adopted = "run-0-" + std::to_string(getpid());
     fs::create_directory(store / adopted, code);
-    for (const auto& [name, text] : files) {
-      const fs::path file = root / name;
-      if (!fs::is_regular_file(fs::symlink_status(file, code))) continue;
-      fs::create_hard_link(file, store / adopted / name, code);
-      if (code) fs::copy_file(file, store / adopted / name, code);
+    std::vector<std::string> candidates(std::begin(kOutputNames), std::end(kOutputNames));
+    candidates.insert(candidates.end(), names.begin(), names.end());
+    for (const std::string& name : candidates) {
+      const fs::path file = root / name, kept = store / adopted / name;
+      if (!fs::is_regular_file(fs::symlink_status(file, code)) || fs::exists(kept, code)) continue;
+      fs::create_hard_link(file, kept, code);
+      if (code) fs::copy_file(file, kept, code);
       if (code) return fail("cannot keep " + file.string() + ": " + code.message());
     }
     if (!ReplaceBySymlink(adopted, current, store, error)) return fail(*error);
     previous = adopted;
   }
+  // The previous set's names get their links too: a run killed while replacing adopted plain
+  // files by links left some of them plain.
+  if (!previous.empty()) {
+    for (fs::directory_iterator it(store / previous, code), end; !code && it != end;
+         it.increment(code)) {
+      const std::string name = it->path().filename().string();
+      if (std::find(names.begin(), names.end(), name) == names.end()) names.push_back(name);
+    }
+  }
 
   // Each output is a link through "current": made once, then every later set is published by
   // swapping that one link.
-  for (const auto& [name, text] : files) {
+  for (const std::string& name : names) {
     const fs::path link = root / name;
     const fs::path target = fs::path(kOutputStore) / "current" / name;
     if (fs::is_symlink(fs::symlink_status(link, code)) && fs::read_symlink(link, code) == target) {

@@ -400,12 +400,14 @@ std::map<std::string, std::string> VisibleFiles(const fs::path& dir) {
 // Run B publishes into a directory that holds run A's set, its model included; B writes one more
 // file and has another seed. Killed at each step that changes the directory (found by tracing a
 // whole run of B), it leaves A's set or B's, never a mix, and the next run removes what the
-// killed one left.
+// killed one left. The same from A's set as plain files (a directory an older xtfc wrote), with
+// an output B does not write, which must go with A's set.
 TEST_F(DriverTest, KilledRunLeavesOneWholeSet) {
   const fs::path out = dir_ / "out", pristine = dir_ / "a";
   // The gradient constraint makes the seed matter (the Hessian one gives beta = 0 at any seed).
   const std::string small = " --num_hidden=20 --num_points=100 --max_num_iterations=20 "
                             "--mc_trajectories=1 --policy_iterations=0 --rollout_starts=0 "
+                            "--training_region=domain "
                             "--origin_constraint=value_and_gradient ";
   const auto args = [&small](const fs::path& d, const std::string& more) {
     return small + more + " --output_dir=" + d.string() + " --save_model=" +
@@ -413,54 +415,64 @@ TEST_F(DriverTest, KilledRunLeavesOneWholeSet) {
   };
   ASSERT_EQ(Run(XTFC_DOUBLE_INTEGRATOR, args(pristine, "--seed=1")).code, 0);
   const std::string run_b = args(out, "--seed=2 --verify_starts=2");
-  const auto restore = [&] {
-    fs::remove_all(out);
-    fs::copy(pristine, out, fs::copy_options::recursive | fs::copy_options::copy_symlinks);
-  };
   const auto a = VisibleFiles(pristine);
   ASSERT_EQ(a.size(), 5u);
+  // The same set as an older xtfc wrote it, plain files, with one output B does not write.
+  const fs::path legacy = dir_ / "legacy";
+  fs::create_directories(legacy);
+  for (const auto& entry : fs::directory_iterator(pristine)) {
+    if (entry.path().filename() != ".xtfc") fs::copy_file(entry.path(), legacy / entry.path().filename());
+  }
+  std::ofstream(legacy / "verification.json") << "{}\n";
+  auto a_legacy = a;
+  a_legacy["verification.json"] = "{}\n";
 
-  // B traced whole: the steps, each as (system call, its count so far).
-  restore();
-  const fs::path trace = dir_ / "trace";
   const std::string calls =
       "mkdir,mkdirat,rename,renameat,renameat2,link,linkat,symlink,symlinkat,unlink,unlinkat,rmdir";
-  Result r = Run("strace", "-qq -o " + trace.string() + " -e trace=" + calls + " " +
-                               XTFC_DOUBLE_INTEGRATOR + " " + run_b);
-  ASSERT_EQ(r.code, 0) << r.err;
-  const auto b = VisibleFiles(out);
-  ASSERT_EQ(b.size(), 6u);
-  for (const char* name : {"value_grid.csv", "trajectories.csv", "model.json", "summary.json"}) {
-    ASSERT_TRUE(a.at(name) != b.at(name)) << name << " does not tell A from B";
-  }
-  std::vector<std::pair<std::string, int>> steps;
-  std::map<std::string, int> seen;
-  std::ifstream lines(trace);
-  for (std::string line; std::getline(lines, line);) {
-    const size_t paren = line.find('(');
-    if (paren == std::string::npos || line.rfind("+++", 0) == 0 || line.rfind("---", 0) == 0) {
-      continue;
-    }
-    const std::string call = line.substr(0, paren);
-    steps.push_back({call, ++seen[call]});
-  }
-  ASSERT_GE(steps.size(), 8u);
-
-  for (const auto& [call, count] : steps) {
-    const std::string at = call + " #" + std::to_string(count);
+  for (const auto& [from, before] : {std::pair{pristine, a}, std::pair{legacy, a_legacy}}) {
+    const auto restore = [&out, from = from] {
+      fs::remove_all(out);
+      fs::copy(from, out, fs::copy_options::recursive | fs::copy_options::copy_symlinks);
+    };
+    // B traced whole: the steps, each as (system call, its count so far).
     restore();
-    r = Run("strace", "-qq -o /dev/null -e inject=" + call +
-                          ":signal=KILL:when=" + std::to_string(count) + " " +
-                          XTFC_DOUBLE_INTEGRATOR + " " + run_b);
-    ASSERT_NE(r.code, 0) << "not killed at " << at;
-    const auto seen_now = VisibleFiles(out);
-    EXPECT_TRUE(seen_now == a || seen_now == b) << "killed at " << at << ": a mixed set";
-    // Whatever the kill left, the next run publishes its whole set and leaves one run stored.
-    ASSERT_EQ(Run(XTFC_DOUBLE_INTEGRATOR, run_b).code, 0) << at;
-    const auto again = VisibleFiles(out);
-    EXPECT_TRUE(again == b) << at;
-    EXPECT_EQ(std::distance(fs::directory_iterator(out / ".xtfc"), fs::directory_iterator()), 2)
-        << "leftovers after a kill at " << at;
+    const fs::path trace = dir_ / "trace";
+    Result r = Run("strace", "-qq -o " + trace.string() + " -e trace=" + calls + " " +
+                                 XTFC_DOUBLE_INTEGRATOR + " " + run_b);
+    ASSERT_EQ(r.code, 0) << r.err;
+    const auto b = VisibleFiles(out);
+    ASSERT_EQ(b.size(), 6u) << from;
+    for (const char* name : {"value_grid.csv", "trajectories.csv", "model.json", "summary.json"}) {
+      ASSERT_TRUE(before.at(name) != b.at(name)) << name << " does not tell A from B";
+    }
+    std::vector<std::pair<std::string, int>> steps;
+    std::map<std::string, int> seen;
+    std::ifstream lines(trace);
+    for (std::string line; std::getline(lines, line);) {
+      const size_t paren = line.find('(');
+      if (paren == std::string::npos || line.rfind("+++", 0) == 0 || line.rfind("---", 0) == 0) {
+        continue;
+      }
+      const std::string call = line.substr(0, paren);
+      steps.push_back({call, ++seen[call]});
+    }
+    ASSERT_GE(steps.size(), 8u);
+
+    for (const auto& [call, count] : steps) {
+      const std::string at = from.filename().string() + ", " + call + " #" + std::to_string(count);
+      restore();
+      r = Run("strace", "-qq -o /dev/null -e inject=" + call +
+                            ":signal=KILL:when=" + std::to_string(count) + " " +
+                            XTFC_DOUBLE_INTEGRATOR + " " + run_b);
+      ASSERT_NE(r.code, 0) << "not killed at " << at;
+      const auto seen_now = VisibleFiles(out);
+      EXPECT_TRUE(seen_now == before || seen_now == b) << "killed at " << at << ": a mixed set";
+      // Whatever the kill left, the next run publishes its whole set and leaves one run stored.
+      ASSERT_EQ(Run(XTFC_DOUBLE_INTEGRATOR, run_b).code, 0) << at;
+      EXPECT_TRUE(VisibleFiles(out) == b) << at;
+      EXPECT_EQ(std::distance(fs::directory_iterator(out / ".xtfc"), fs::directory_iterator()), 2)
+          << "leftovers after a kill at " << at;
+    }
   }
 }
 
