@@ -309,10 +309,15 @@ bool PublishOutputSet(const std::string& directory,
              (code ? ": " + code.message() : std::string());
     return false;
   }
-  // A published set's run is never a leftover, whether or not its process still runs.
-  const fs::path published = fs::read_symlink(current, code);
-  RemoveLeftovers(store, "run-", code ? fs::path() : published);
+  // The set published now, if any; its run is never a leftover, whether or not its process
+  // still runs.
+  fs::path previous = fs::read_symlink(current, code);
+  if (code) previous.clear();
+  RemoveLeftovers(store, "run-", previous);
   RemoveLeftovers(store, "tmp-");
+  const auto link_target = [](const std::string& name) {
+    return fs::path(kOutputStore) / "current" / name;
+  };
   const auto now = std::chrono::system_clock::now().time_since_epoch();
   const std::string run =
       "run-" + std::to_string(std::chrono::duration_cast<std::chrono::nanoseconds>(now).count()) +
@@ -336,13 +341,11 @@ bool PublishOutputSet(const std::string& directory,
   std::vector<std::string> names;
   for (const auto& file : files) names.push_back(file.first);
 
-  // The set published now, if any. A directory written before output sets were published this
-  // way holds plain files (outputs, and a model of the same name as this one's): they are adopted
-  // as that set first (hard links, so nothing a reader sees changes), so that replacing each by
-  // its link below changes nothing either.
-  fs::path previous = fs::read_symlink(current, code);
-  if (code) {
-    previous.clear();
+  // A directory written before output sets were published this way holds plain files (outputs,
+  // and a model of the same name as this one's): they are adopted as the previous set first
+  // (hard links, so nothing a reader sees changes), so that replacing each by its link below
+  // changes nothing either.
+  if (previous.empty()) {
     const std::string adopted = "run-0-" + std::to_string(getpid());
     fs::create_directory(store / adopted, code);
     std::vector<std::string> candidates(std::begin(kOutputNames), std::end(kOutputNames));
@@ -359,19 +362,19 @@ bool PublishOutputSet(const std::string& directory,
   }
   // The previous set's names get their links too: a run killed while replacing adopted plain
   // files by links left some of them plain.
-  if (!previous.empty()) {
-    for (fs::directory_iterator it(store / previous, code), end; !code && it != end;
-         it.increment(code)) {
-      const std::string name = it->path().filename().string();
-      if (std::find(names.begin(), names.end(), name) == names.end()) names.push_back(name);
-    }
+  std::vector<std::string> previous_names;
+  for (fs::directory_iterator it(store / previous, code), end; !code && it != end;
+       it.increment(code)) {
+    previous_names.push_back(it->path().filename().string());
+    const std::string& name = previous_names.back();
+    if (std::find(names.begin(), names.end(), name) == names.end()) names.push_back(name);
   }
 
   // Each output is a link through "current": made once, then every later set is published by
   // swapping that one link.
   for (const std::string& name : names) {
     const fs::path link = root / name;
-    const fs::path target = fs::path(kOutputStore) / "current" / name;
+    const fs::path target = link_target(name);
     if (fs::is_symlink(fs::symlink_status(link, code)) && fs::read_symlink(link, code) == target) {
       continue;
     }
@@ -386,21 +389,16 @@ bool PublishOutputSet(const std::string& directory,
   // Tidying: a kill from here on leaves at most the previous set's directory, which the next
   // run removes. The previous set's outputs that this run did not write now read nothing; their
   // links go.
-  if (!previous.empty() && previous != run) {
-    for (fs::directory_iterator it(store / previous, code), end; !code && it != end;
-         it.increment(code)) {
-      const std::string name = it->path().filename().string();
-      const bool written = std::any_of(files.begin(), files.end(),
-                                       [&name](const auto& file) { return file.first == name; });
-      std::error_code ignored;
-      if (!written && fs::read_symlink(root / name, ignored) ==
-                          fs::path(kOutputStore) / "current" / name) {
-        fs::remove(root / name, ignored);
-      }
-    }
+  for (const std::string& name : previous_names) {
+    const bool written = std::any_of(files.begin(), files.end(),
+                                     [&name](const auto& file) { return file.first == name; });
     std::error_code ignored;
-    fs::remove_all(store / previous, ignored);
+    if (!written && fs::read_symlink(root / name, ignored) == link_target(name)) {
+      fs::remove(root / name, ignored);
+    }
   }
+  std::error_code ignored;
+  fs::remove_all(store / previous, ignored);
   return true;
 }
 
