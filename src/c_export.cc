@@ -1,9 +1,14 @@
 #include "xtfc/c_export.h"
 
+#include <algorithm>
 #include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <sstream>
+#include <string>
+#include <vector>
+
+#include "src/inline_exp.h"
 
 namespace xtfc {
 namespace {
@@ -49,19 +54,171 @@ void Array(std::ostream& out, const std::string& name, const Eigen::MatrixXd& va
   out << "\n};\n";
 }
 
+// The neurons are padded with zero neurons (w = 0, b = 0, beta = 0: exactly no contribution)
+// to a whole number of blocks. A block is kLanes-aligned, so that every loop over it has a trip
+// count that vectorises without a remainder loop, and at most kMaxBlock neurons, so that its four
+// arrays stay small on the stack.
+constexpr int kLanes = 16;
+constexpr int kMaxBlock = 128;
+
+struct Blocking {
+  int block;   // neurons per block
+  int padded;  // neurons with the padding, a multiple of block
+};
+
+// The block size that pads the least (the larger block on a tie).
+Blocking ChooseBlocking(int num_hidden) {
+  Blocking best{kLanes, 0};
+  for (int block = kLanes; block <= kMaxBlock; block += kLanes) {
+    const int padded = (num_hidden + block - 1) / block * block;
+    if (best.padded == 0 || padded <= best.padded) best = {block, padded};
+  }
+  return best;
+}
+
+// exp's polynomial coefficients, k = 0 .. count - 1.
+std::vector<double> ExpCoefficients(int count) {
+  std::vector<double> c(count);
+  for (int k = 0; k < count; ++k) c[k] = internal::ExpCoefficient(k);
+  return c;
+}
+
+// sum_k c_k r^k by Estrin's scheme, whose dependency chain is log2(count) deep instead of count
+// (Horner's), with powers named r, r2, r4, r8.
+std::string Estrin(const std::vector<double>& c, const Scalar& s) {
+  std::vector<std::string> terms;
+  for (double v : c) terms.push_back(Literal(v, s));
+  std::string power = "r";
+  for (int level = 0; terms.size() > 1; ++level) {
+    std::vector<std::string> next;
+    for (size_t i = 0; i < terms.size(); i += 2) {
+      next.push_back(i + 1 < terms.size()
+                         ? "(" + terms[i] + " + " + power + " * " + terms[i + 1] + ")"
+                         : terms[i]);
+    }
+    terms = next;
+    power = "r" + std::to_string(2 << level);
+  }
+  return terms[0];
+}
+
+// Emits "name[0][index] * x[0] + ..." as statements of at most 8 terms, so that long states
+// do not make one expression of n terms.
+void WeightedSum(std::ostream& out, const std::string& target, const std::string& first,
+                 const std::string& term, int n, const std::string& indent) {
+  for (int i0 = 0; i0 < n; i0 += 8) {
+    out << indent << target << (i0 == 0 ? " = " + first : " +=");
+    for (int i = i0; i < std::min(n, i0 + 8); ++i) {
+      std::string t = term;
+      for (size_t at = t.find('@'); at != std::string::npos; at = t.find('@', at)) {
+        t.replace(at, 1, std::to_string(i));
+      }
+      out << (i == i0 && i0 > 0 ? " " : " + ") << t;
+    }
+    out << ";\n";
+  }
+}
+
+// The neurons' pass: V's and grad V's sums over the neurons, added to *v and g. Its loops have
+// no calls and, but for the clamp's, no branches, so a vectorising compiler (gcc -O2 is one)
+// makes them SIMD: exp is inline_exp.h's, written out, instead of math.h's, and the sums are
+// kept in kLanes partial sums.
+void Neurons(std::ostream& out, const CExportSpec& spec, const FoldedValue& f,
+             const std::string& prefix, const Scalar& s) {
+  const int n = spec.num_states;
+  const Blocking blocking = ChooseBlocking(f.num_hidden());
+  const std::string t = s.type, x = s.suffix, bits = prefix + "_bits" + x;
+  const bool tanh = f.activation() == Activation::kTanh;
+  // inline_exp.h's constants, the same as the library's.
+  using D = internal::InlineExp<double>;
+  using F = internal::InlineExp<float>;
+  const auto constant = [&](double d, float f) { return Literal(s.is_float ? f : d, s); };
+  const std::string limit = constant(D::kLimit, F::kLimit);
+  const std::string magic = constant(D::kMagic, F::kMagic);
+  const std::string log2e = constant(D::kLog2e, F::kLog2e);
+  const std::string ln2_hi = constant(D::kLn2Hi, F::kLn2Hi);
+  const std::string ln2_lo = constant(D::kLn2Lo, F::kLn2Lo);
+  const std::string shift = std::to_string(s.is_float ? F::kMantissaBits : D::kMantissaBits);
+  const std::string one_bits = s.is_float ? "0x3f800000u" : "0x3ff0000000000000ull";
+  static_assert(F::kOne == 0x3f800000u && D::kOne == 0x3ff0000000000000ull, "");
+  const std::string one = s.is_float ? "1.0f" : "1.0";
+  const std::string two = s.is_float ? "2.0f" : "2.0";
+  const int degree = s.is_float ? F::kDegree : D::kDegree;
+  const int block = blocking.block;
+  out << "\n" << prefix << "_SIMD static void " << prefix << "_neurons" << x << "(const " << t
+      << " x[" << n << "], " << t << "* value, " << t << " g[" << n << "]) {\n"
+      << "  " << t << " z[" << block << "], e[" << block << "], s[" << block << "], d[" << block
+      << "], sv[" << kLanes << "], sg[" << n << "][" << kLanes << "];\n"
+      << "  int b, i, j, l;\n"
+      << "  for (l = 0; l < " << kLanes << "; ++l) {\n"
+      << "    sv[l] = 0;\n"
+      << "    for (i = 0; i < " << n << "; ++i) sg[i][l] = 0;\n"
+      << "  }\n"
+      << "  for (b = 0; b < " << blocking.padded << "; b += " << block << ") {\n"
+      << "    for (j = 0; j < " << block << "; ++j) {\n";
+  WeightedSum(out, "z[j]", "bias" + x + "[b + j]", "weight" + x + "[@][b + j] * x[@]", n,
+              "      ");
+  out << "    }\n"
+      << "    for (j = 0; j < " << block << "; ++j) {\n"
+      << "      " << t << " a = " << (tanh ? "-" + two + " * " : "-") << "slope" << x
+      << " * z[j];\n"
+      << "      if (a > " << limit << ") a = " << limit << ";\n"
+      << "      if (a < -" << limit << ") a = -" << limit << ";\n"
+      << "      e[j] = a;\n"
+      << "    }\n"
+      << "    for (j = 0; j < " << block << "; ++j) {\n"
+      << "      const " << t << " a = e[j];\n"
+      << "      " << t << " k, r, r2, r4" << (s.is_float ? "" : ", r8") << ", q;\n"
+      << "      " << bits << " p;\n"
+      << "      p.f = a * " << log2e << " + " << magic << ";\n"
+      << "      k = p.f - " << magic << ";\n"
+      << "      r = (a - k * " << ln2_hi << ") - k * " << ln2_lo << ";\n"
+      << "      r2 = r * r;\n"
+      << "      r4 = r2 * r2;\n";
+  if (!s.is_float) out << "      r8 = r4 * r4;\n";
+  out << "      p.u = (p.u << " << shift << ") + " << one_bits << ";\n"
+      << "      q = " << one << " / (" << one << " + p.f * " << Estrin(ExpCoefficients(degree + 1), s)
+      << ");\n";
+  if (tanh) {
+    // q = 1 / (1 + exp(-2 slope z)), tanh(slope z) = 2 q - 1.
+    out << "      q = " << two << " * q - " << one << ";\n"
+        << "      s[j] = beta" << x << "[b + j] * q;\n"
+        << "      d[j] = beta" << x << "[b + j] * slope" << x << " * (" << one << " - q * q);\n";
+  } else {
+    // q = 1 / (1 + exp(-slope z)), the sigmoid.
+    out << "      s[j] = beta" << x << "[b + j] * z[j] * q;\n"
+        << "      d[j] = beta" << x << "[b + j] * q * (" << one << " + slope" << x << " * z[j] * ("
+        << one << " - q));\n";
+  }
+  out << "    }\n"
+      << "    for (j = 0; j < " << block << "; j += " << kLanes << ") {\n"
+      << "      for (l = 0; l < " << kLanes << "; ++l) {\n"
+      << "        sv[l] += s[j + l];\n";
+  for (int i = 0; i < n; ++i) {
+    out << "        sg[" << i << "][l] += d[j + l] * weight" << x << "[" << i << "][b + j + l];\n";
+  }
+  out << "      }\n"
+      << "    }\n"
+      << "  }\n"
+      << "  for (l = 0; l < " << kLanes << "; ++l) {\n"
+      << "    *value += sv[l];\n"
+      << "    for (i = 0; i < " << n << "; ++i) g[i] += sg[i][l];\n"
+      << "  }\n"
+      << "}\n";
+}
+
 void Function(std::ostream& out, const CExportSpec& spec, const FoldedValue& f,
               const std::string& prefix, const Scalar& s) {
   const int n = spec.num_states, m = spec.num_controls;
   const std::string t = s.type, x = s.suffix;
-  const std::string exp_fn = s.is_float ? "expf" : "exp";
   const std::string tanh_fn = s.is_float ? "tanhf" : "tanh";
-  const std::string one = s.is_float ? "1.0f" : "1.0";
   const std::string two = s.is_float ? "2.0f" : "2.0";
+  Neurons(out, spec, f, prefix, s);
   out << "\nint " << prefix << "_policy" << x << "(const " << t << " x[" << n << "], " << t
       << " u[" << m << "], " << t << "* value) {\n"
       << "  " << t << " g[" << n << "];\n"
       << "  " << t << " v = -offset" << x << ";\n"
-      << "  int i, j, k, outside = 0;\n"
+      << "  int i, k, outside = 0;\n"
       << "  for (i = 0; i < " << n << "; ++i) {\n"
       << "    " << t << " qx = 0;\n"
       << "    for (k = 0; k < " << n << "; ++k) qx += quadratic" << x << "[i][k] * x[k];\n"
@@ -70,26 +227,7 @@ void Function(std::ostream& out, const CExportSpec& spec, const FoldedValue& f,
       << "    /* Written so that NaN counts as outside. */\n"
       << "    if (!(x[i] >= box_lower" << x << "[i] && x[i] <= box_upper" << x << "[i])) outside = 1;\n"
       << "  }\n"
-      << "  for (j = 0; j < " << f.num_hidden() << "; ++j) {\n"
-      << "    " << t << " z = bias" << x << "[j], d;\n"
-      << "    for (i = 0; i < " << n << "; ++i) z += weight" << x << "[j][i] * x[i];\n";
-  if (f.activation() == Activation::kTanh) {
-    out << "    {\n"
-        << "      const " << t << " th = " << tanh_fn << "(slope" << x << " * z);\n"
-        << "      v += beta" << x << "[j] * th;\n"
-        << "      d = beta" << x << "[j] * slope" << x << " * (" << one << " - th * th);\n"
-        << "    }\n";
-  } else {
-    out << "    {\n"
-        << "      const " << t << " sg = " << one << " / (" << one << " + " << exp_fn << "(-slope"
-        << x << " * z));\n"
-        << "      v += beta" << x << "[j] * z * sg;\n"
-        << "      d = beta" << x << "[j] * sg * (" << one << " + slope" << x << " * z * (" << one
-        << " - sg));\n"
-        << "    }\n";
-  }
-  out << "    for (i = 0; i < " << n << "; ++i) g[i] += d * weight" << x << "[j][i];\n"
-      << "  }\n";
+      << "  " << prefix << "_neurons" << x << "(x, &v, g);\n";
   const bool hook = spec.input_matrix.size() == 0;
   if (hook) {
     out << "  {\n"
@@ -126,6 +264,14 @@ void Function(std::ostream& out, const CExportSpec& spec, const FoldedValue& f,
 
 void Constants(std::ostream& out, const CExportSpec& spec, const FoldedValue& f,
                const Scalar& s) {
+  const Blocking blocking = ChooseBlocking(f.num_hidden());
+  const int pad = blocking.padded - f.num_hidden();
+  Eigen::VectorXd bias(blocking.padded), beta(blocking.padded);
+  bias << f.biases(), Eigen::VectorXd::Zero(pad);
+  beta << f.beta(), Eigen::VectorXd::Zero(pad);
+  // weight[i][j] is component i of neuron j's w: a block reads contiguous rows.
+  Eigen::MatrixXd weight = Eigen::MatrixXd::Zero(spec.num_states, blocking.padded);
+  weight.leftCols(f.num_hidden()) = f.weights().transpose();
   out << "\n/* " << s.type << " */\n";
   out << "static const " << s.type << " slope" << s.suffix << " = " << Literal(f.slope(), s)
       << ";\n";
@@ -135,9 +281,9 @@ void Constants(std::ostream& out, const CExportSpec& spec, const FoldedValue& f,
   Array(out, "box_upper", spec.upper, false, s);
   Array(out, "quadratic", f.quadratic(), true, s);
   Array(out, "linear", f.linear(), false, s);
-  Array(out, "bias", f.biases(), false, s);
-  Array(out, "beta", f.beta(), false, s);
-  Array(out, "weight", f.weights(), true, s);
+  Array(out, "bias", bias, false, s);
+  Array(out, "beta", beta, false, s);
+  Array(out, "weight", weight, true, s);
   if (spec.input_matrix.size() == 0) {
     Array(out, "law", spec.law, true, s);
   } else {
@@ -225,7 +371,19 @@ bool ExportC(const CExportSpec& spec, const FoldedValue& folded, const CExportOp
 
   std::ostringstream c;
   c << "/* Generated by xtfc_export; see " << p << ".h. */\n"
-    << "#include \"" << p << ".h\"\n\n#include <math.h>\n";
+    << "#include \"" << p << ".h\"\n\n#include <math.h>\n\n"
+    << "/* The neurons' pass is compiled for AVX-512, AVX2 and baseline x86-64 and the best the\n"
+    << " * processor has is chosen when the program starts (gcc and clang on glibc; define\n"
+    << " * XTFC_NO_TARGET_CLONES to compile it once, for the flags given). */\n"
+    << "#if defined(__GNUC__) && defined(__x86_64__) && defined(__GLIBC__) && \\\n"
+    << "    !defined(XTFC_NO_TARGET_CLONES)\n"
+    << "#define " << p << "_SIMD __attribute__((target_clones(\"avx512f\", \"avx2\", \"default\")))\n"
+    << "#else\n#define " << p << "_SIMD\n#endif\n\n"
+    << "/* exp's 2^k is built in the bits of a double (float). */\n"
+    << "typedef union { double f; unsigned long long u; } " << p << "_bits;\n"
+    << "typedef union { float f; unsigned int u; } " << p << "_bitsf;\n"
+    << "typedef char " << p << "_bits_are_64[sizeof(unsigned long long) == sizeof(double) ? 1 : -1];\n"
+    << "typedef char " << p << "_bitsf_are_32[sizeof(unsigned int) == sizeof(float) ? 1 : -1];\n";
   Constants(c, spec, folded, dbl);
   Constants(c, spec, folded, flt);
   Function(c, spec, folded, p, dbl);

@@ -145,10 +145,27 @@ void ExpectExportMatches(const Problem& problem, const ValueModel& model, const 
   // value may be NULL; a NaN state is outside.
   double u[m];
   EXPECT_EQ(compiled.policy()(points.row(0).data(), u, nullptr) >= 0, true);
-  double bad[n];
+  double bad[n], vbad = 0;
   std::fill(bad, bad + n, 0.0);
   bad[0] = std::nan("");
-  EXPECT_EQ(compiled.policy()(bad, u, nullptr), 1);
+  EXPECT_EQ(compiled.policy()(bad, u, &vbad), 1);
+  EXPECT_TRUE(std::isnan(vbad));
+  // Far away exp's argument is clamped, which must not show: sigma has saturated long before.
+  for (double far : {1e2, 1e5, 1e8}) {
+    for (int s = 0; s < 20; ++s) {
+      Eigen::Matrix<double, n, 1> x = points.row(s).transpose() * far;
+      double ul[m], uc[m], vc = 0;
+      const double v = policy.Evaluate(x.data(), ul);
+      EXPECT_EQ(compiled.policy()(x.data(), uc, &vc), 1);
+      EXPECT_NEAR(vc, v, kDoubleTolerance * std::max(v_scale, std::abs(v))) << far;
+      Eigen::Matrix<float, n, 1> xf = x.template cast<float>();
+      float uf[m], vf = 0;
+      const Eigen::Matrix<double, n, 1> xr = xf.template cast<double>();
+      const double vr = policy.Evaluate(xr.data(), ul);
+      compiled.policyf()(xf.data(), uf, &vf);
+      EXPECT_NEAR(vf, vr, kFloatTolerance * std::max(v_scale, std::abs(vr))) << far;
+    }
+  }
 
   // The closed loop through the exported function is the library's closed loop.
   std::vector<double> t;

@@ -3,7 +3,9 @@
 #include "xtfc/policy.h"
 
 #include <cmath>
+#include <limits>
 
+#include "src/inline_exp.h"
 #include "tests/test_problems.h"
 
 namespace xtfc {
@@ -100,6 +102,49 @@ TEST(Policy, BatchThreadsDoNotChangeResults) {
   policy.EvaluateBatch(Eigen::MatrixXd(3, 0), &v1, &u1);
   EXPECT_EQ(v1.size(), 0);
   EXPECT_EQ(u1.cols(), 0);
+}
+
+// The one-state pass computes exp itself: within a few ulps of std::exp over its whole range.
+TEST(InlineExp, WithinUlpsOfStdExp) {
+  const double limit = internal::InlineExp<double>::kLimit;
+  double worst = 0;
+  for (int k = 0; k <= 200000; ++k) {
+    const double a = -limit + 2 * limit * k / 200000.0;
+    worst = std::max(worst, std::abs(internal::ExpInRange(a) / std::exp(a) - 1));
+  }
+  EXPECT_LT(worst, 4 * std::numeric_limits<double>::epsilon());
+  EXPECT_EQ(internal::ExpInRange(0), 1.0);
+}
+
+// Far outside the box the pre-activations leave exp's range and are clamped, which must not
+// show: sigma saturates long before. A NaN state gives a NaN value.
+TEST(Policy, OnePassSaturatesFarAway) {
+  for (Activation a : {Activation::kSwish, Activation::kTanh}) {
+    const Detumbling problem;
+    ValueModelOptions options;
+    options.num_hidden = 100;
+    options.activation = a;
+    ValueModel model(options, internal::InputScale(problem.domain.lower, problem.domain.upper));
+    std::mt19937_64 engine(4);
+    std::normal_distribution<double> normal(0.0, 1.0);
+    for (int j = 0; j < model.num_hidden(); ++j) (*model.mutable_beta())[j] = normal(engine);
+    const FoldedValue folded(model);
+    const PointMatrix points = testing::RandomPoints(problem, 50, 8);
+    for (double far : {1e2, 1e4, 1e8}) {
+      for (int s = 0; s < points.rows(); ++s) {
+        const Eigen::Vector3d x = points.row(s).transpose() * far;
+        double vx[3], vx_model[3];
+        const double v = folded.Evaluate(x.data(), vx);
+        const double expected = model.Value(x.data());
+        model.Gradient(x.data(), vx_model);
+        const double scale = std::max(1.0, std::abs(expected));
+        EXPECT_NEAR(v, expected, kRounding * scale) << far;
+        for (int i = 0; i < 3; ++i) EXPECT_NEAR(vx[i], vx_model[i], kRounding * scale) << far;
+      }
+    }
+    const double nan[3] = {std::nan(""), 0, 0};
+    EXPECT_TRUE(std::isnan(folded.Evaluate(nan, nullptr)));
+  }
 }
 
 }  // namespace

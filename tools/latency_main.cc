@@ -6,7 +6,8 @@
 // double integrators, 3 controls), with random beta: microseconds per state of the library's
 // two passes (Value, then Control), its one pass (Policy::Evaluate), its batch (EvaluateBatch,
 // states per second, one thread), and of the exported C (xtfc_export's code, compiled here with
-// -O2 and with -O3 -march=native, double and float, called through a function pointer). Best of
+// -O2, with -O2 -DXTFC_NO_TARGET_CLONES (one build for baseline x86-64, no dispatch) and with
+// -O3 -march=native, double and float, called through a function pointer). Best of
 // --repetitions. It prints figures and never asserts.
 
 #include <dlfcn.h>
@@ -20,6 +21,7 @@
 #include <iostream>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "gflags/gflags.h"
@@ -152,8 +154,10 @@ void Row(const std::string& name, int num_hidden) {
   CExportOptions options;
   ExportC(problem, model, problem.domain.lower, problem.domain.upper, options, &code, &error);
   std::vector<double> c_times;
-  for (const char* flags : {"-O2", "-O3 -march=native"}) {
-    const Loaded l = Compile(code, flags[2] == '2' ? "o2" : "o3", flags);
+  const std::pair<const char*, const char*> builds[] = {
+      {"o2", "-O2"}, {"o2_one", "-O2 -DXTFC_NO_TARGET_CLONES"}, {"o3", "-O3 -march=native"}};
+  for (const auto& [tag, flags] : builds) {
+    const Loaded l = Compile(code, tag, flags);
     if (l.policy == nullptr || l.policyf == nullptr) {
       c_times.insert(c_times.end(), {0.0, 0.0});
       continue;
@@ -176,8 +180,8 @@ void Row(const std::string& name, int num_hidden) {
   }
   std::cout << std::setprecision(3) << "| " << name << " | " << 1e6 * two_pass << " | "
             << 1e6 * one_pass << " | " << 1e-6 / batch << " | " << 1e6 * c_times[0] << " | "
-            << 1e6 * c_times[1] << " | " << 1e6 * c_times[2] << " | " << 1e6 * c_times[3]
-            << " |\n";
+            << 1e6 * c_times[1] << " | " << 1e6 * c_times[2] << " | " << 1e6 * c_times[3] << " | "
+            << 1e6 * c_times[4] << " | " << 1e6 * c_times[5] << " |\n";
 }
 
 }  // namespace
@@ -191,9 +195,10 @@ int main(int argc, char** argv) {
     return 1;
   }
   std::cout << "| model | library V then u, us | library one pass, us | library batch, "
-               "million states/s | C -O2 double, us | C -O2 float, us | C -O3 -march=native "
-               "double, us | C -O3 -march=native float, us |\n"
-               "|---|---|---|---|---|---|---|---|\n";
+               "million states/s | C -O2 double, us | C -O2 float, us | C -O2 one build, double, us | "
+               "C -O2 one build, float, us | C -O3 -march=native double, us | C -O3 -march=native "
+               "float, us |\n"
+               "|---|---|---|---|---|---|---|---|---|---|\n";
   xtfc::Row<xtfc::DoubleIntegrator>("2 states, 100 neurons", 100);
   xtfc::Row<xtfc::Integrators>("6 states, 1000 neurons", 1000);
   xtfc::Row<xtfc::Integrators>("6 states, 2000 neurons", 2000);

@@ -7,9 +7,11 @@
 //
 // where c = sum_j beta_j sigma(b_j), g = sum_j beta_j sigma'(b_j) w_j (0 under kValue) and
 // Q = P - 1/2 sum_j beta_j sigma''(b_j) w_j w_j^T (P = 0, and no sum, without the Hessian
-// constraint). sigma and sigma' share one exp (or tanh) per neuron, and the neurons are taken
-// in blocks whose exps Eigen vectorises. The result is the model's V and gradient up to the
-// rounding of a different summation order. C export (xtfc_export) writes the same constants.
+// constraint). sigma and sigma' share one exp per neuron, and the neurons are taken in blocks,
+// in plain loops around an exp of their own (accurate to about an ulp) that the compiler
+// vectorises. The result is the model's V and
+// gradient up to the rounding of a different summation order and exp. C export (xtfc_export)
+// writes the same constants and the same loops.
 //
 //   xtfc::FoldedValue folded(model);
 //   double vx[n];
@@ -17,8 +19,6 @@
 
 #ifndef XTFC_FOLDED_VALUE_H_
 #define XTFC_FOLDED_VALUE_H_
-
-#include <algorithm>
 
 #include "Eigen/Core"
 #include "xtfc/activation.h"
@@ -28,7 +28,8 @@ namespace xtfc {
 
 class FoldedValue {
  public:
-  // Neurons per block: the block's pre-activations and activations live on the stack.
+  // Neurons per block of one state's pass: the block's pre-activations and activations live on
+  // the stack.
   static constexpr int kBlock = 64;
 
   FoldedValue() = default;
@@ -48,26 +49,7 @@ class FoldedValue {
   // V(x); vx (n values) gets grad V(x) unless null.
   double Evaluate(const double* x, double* vx) const;
 
-  // V at each column of states (n x K); gradients (n x K) unless null. One pass over the
-  // neurons for the whole batch (two matrix products and the activations).
-  void EvaluateBatch(const Eigen::Ref<const Eigen::MatrixXd>& states, Eigen::VectorXd* values,
-                     Eigen::MatrixXd* gradients) const;
-
  private:
-  // sigma and sigma' of an array of pre-activations.
-  template <typename Z, typename S, typename D>
-  void Activate(const Z& z, S* sigma, D* slope) const {
-    // Coefficient-wise, so *slope can hold the sigmoid before it holds sigma'.
-    if (activation_ == Activation::kTanh) {
-      *sigma = (slope_ * z).tanh();
-      *slope = slope_ * (1.0 - sigma->square());
-    } else {
-      *slope = 1.0 / (1.0 + (-slope_ * z).exp());
-      *sigma = z * *slope;
-      *slope = *slope * (1.0 + slope_ * z * (1.0 - *slope));
-    }
-  }
-
   Activation activation_ = Activation::kSwish;
   double slope_ = 1.0;
   Eigen::MatrixXd weights_;

@@ -72,7 +72,9 @@ class Policy {
   }
 
   // The same for each column of states (n x K): values (K), controls (m x K) and, unless null,
-  // gradients (n x K). num_threads split the columns; the results do not depend on it.
+  // gradients (n x K). num_threads split the columns; the results do not depend on it. (One
+  // state at a time: the one-state pass is vectorised over the neurons, and faster per state
+  // than matrix products over a batch whose activations go through Eigen's arrays.)
   void EvaluateBatch(const Eigen::Ref<const Eigen::MatrixXd>& states, Eigen::VectorXd* values,
                      Eigen::MatrixXd* controls, Eigen::MatrixXd* gradients = nullptr,
                      int num_threads = 1) const {
@@ -82,15 +84,10 @@ class Policy {
     if (gradients != nullptr) gradients->resize(kNumStates, count);
     const int threads = std::max(1, std::min(num_threads, count / 256));
     auto range = [&](int begin, int end) {
-      Eigen::VectorXd v;
-      Eigen::MatrixXd g;
-      folded_.EvaluateBatch(states.middleCols(begin, end - begin), &v, &g);
-      values->segment(begin, end - begin) = v;
       for (int c = begin; c < end; ++c) {
-        ControlFromGradient(states.col(c).data(), g.col(c - begin).data(),
-                            controls->col(c).data());
+        (*values)[c] = Evaluate(states.col(c).data(), controls->col(c).data(),
+                                gradients != nullptr ? gradients->col(c).data() : nullptr);
       }
-      if (gradients != nullptr) gradients->middleCols(begin, end - begin) = g;
     };
     if (threads == 1) {
       range(0, count);
