@@ -1,38 +1,32 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
-# Each unit's tests link the library exactly as a user would; the driver tests run the built
-# executables.
-function(xtfc_test name)
-  add_executable(${name} ${name}.cc ${ARGN})
-  target_link_libraries(${name} PRIVATE xtfc::xtfc GTest::gtest GTest::gtest_main)
-  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
-endfunction()
-
-xtfc_test(activation_test)
-xtfc_test(control_test)
-xtfc_test(lqr_test)
-xtfc_test(sampling_test)
-xtfc_test(value_model_test)
-xtfc_test(hjb_residual_test)
-xtfc_test(problems_test)
-xtfc_test(solver_test)
-xtfc_test(whitening_test)
-xtfc_test(simulation_test)
-xtfc_test(model_io_test)
-xtfc_test(trajectory_optimization_test)
-xtfc_test(verification_test)
-xtfc_test(training_region_test)
-xtfc_test(policy_test)
-xtfc_test(rollout_test)
-xtfc_test(parameters_test)
-target_link_libraries(parameters_test PRIVATE xtfc::cli)
+# The unit tests are one executable that links the library exactly as a user would, compiled as
+# two unity batches (one per core of the CI machine): a batch parses the headers once and
+# instantiates each problem's solver, verifier and closed loop once, where one executable per
+# file did both in every file. The groups are balanced by their files' compile times.
+set(XTFC_UNIT_TEST_GROUPS
+  "problems_test solver_test whitening_test simulation_test c_export_test lqr_test hjb_residual_test sampling_test activation_test"
+  "rollout_test verification_test trajectory_optimization_test training_region_test parameters_test policy_test model_io_test value_model_test control_test")
+set(unit_sources)
+set(group_index 0)
+foreach(group IN LISTS XTFC_UNIT_TEST_GROUPS)
+  separate_arguments(names UNIX_COMMAND "${group}")
+  foreach(name IN LISTS names)
+    list(APPEND unit_sources ${name}.cc)
+    set_source_files_properties(${name}.cc PROPERTIES UNITY_GROUP unit_${group_index})
+  endforeach()
+  math(EXPR group_index "${group_index} + 1")
+endforeach()
+add_executable(unit_tests ${unit_sources})
+set_target_properties(unit_tests PROPERTIES UNITY_BUILD ON UNITY_BUILD_MODE GROUP)
+target_link_libraries(unit_tests PRIVATE xtfc::xtfc xtfc::cli GTest::gtest GTest::gtest_main
+  ${CMAKE_DL_LIBS})
+target_include_directories(unit_tests PRIVATE ${PROJECT_SOURCE_DIR})
 # The exported C is compiled by the C compiler a user would use.
 find_program(XTFC_C_COMPILER NAMES cc gcc REQUIRED)
-xtfc_test(c_export_test)
-target_compile_definitions(c_export_test PRIVATE XTFC_C_COMPILER="${XTFC_C_COMPILER}")
-target_link_libraries(c_export_test PRIVATE ${CMAKE_DL_LIBS})
+target_compile_definitions(unit_tests PRIVATE XTFC_C_COMPILER="${XTFC_C_COMPILER}")
+gtest_discover_tests(unit_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 
 if(XTFC_BUILD_DRIVERS)
   add_executable(driver_test driver_test.cc)
