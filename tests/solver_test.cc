@@ -428,5 +428,66 @@ TEST(Solve, DefaultsReachANonQuadraticClosedForm) {
   EXPECT_TRUE(out.stability.stabilising);
 }
 
+ceres::IterationSummary Step(int iteration, bool successful, double cost, double cost_change,
+                             double relative_decrease) {
+  ceres::IterationSummary s;
+  s.iteration = iteration;
+  s.step_is_valid = true;
+  s.step_is_successful = successful;
+  s.cost = cost;
+  s.cost_change = cost_change;
+  s.relative_decrease = relative_decrease;
+  return s;
+}
+
+// At the fit's floor a rejected step's predicted decrease is below the cost's rounding: the
+// refinement ends there. A step rejected for being too long does not end it.
+TEST(StallStop, EndsAtTheFloorNotOnALongStep) {
+  internal::StallStop floor(1e-2);
+  EXPECT_EQ(floor(Step(0, true, 4.5e-4, 0, 0)), ceres::SOLVER_CONTINUE);
+  EXPECT_EQ(floor(Step(1, true, 6.1e-9, 4.5e-4, 1.0)), ceres::SOLVER_CONTINUE);
+  // Measured on xtfc_exact6: a change of -1.97e-17 where the model predicted 1.1e-22.
+  EXPECT_EQ(floor(Step(2, false, 6.09e-9, -1.97e-17, -1.82e5)),
+            ceres::SOLVER_TERMINATE_SUCCESSFULLY);
+  EXPECT_TRUE(floor.stalled());
+
+  internal::StallStop far(1e-2);
+  EXPECT_EQ(far(Step(0, true, 1.0, 0, 0)), ceres::SOLVER_CONTINUE);
+  // The cost rose by half where the model predicted a fall of 0.6: nonlinearity, not rounding.
+  EXPECT_EQ(far(Step(1, false, 1.0, -0.5, -0.8)), ceres::SOLVER_CONTINUE);
+  // A tiny change that the model predicted, or more: a real (if small) step.
+  EXPECT_EQ(far(Step(2, false, 1.0, -1e-9, -0.5)), ceres::SOLVER_CONTINUE);
+  EXPECT_FALSE(far.stalled());
+}
+
+// Left to run to the floor (no residual tolerance), the refinement does not spend the ~15
+// rejections that raise the damping there: it ends at the first step it cannot verify, no less
+// accurate.
+TEST(Solve, NoIdleIterationsAtTheFloor) {
+  // Six states, non-quadratic V*: at this size the fit's floor is far above rounding.
+  const ExactFamily6 problem;
+  SolverOptions options;
+  options.model.num_hidden = 400;
+  options.num_points = 4000;
+  options.residual_tolerance = 0;
+  options.region.type = TrainingRegion::kDomain;
+  options.rollouts.starts = 0;
+  const Outcome out = SolveAndValidate(problem, options);
+  const auto& iterations = out.summary.ceres.iterations;
+  ASSERT_GT(iterations.size(), 1u);
+  int trailing_rejections = 0;
+  for (auto it = iterations.rbegin(); it != iterations.rend() && !it->step_is_successful; ++it) {
+    ++trailing_rejections;
+  }
+  EXPECT_LE(trailing_rejections, 1) << out.summary.FullReport();
+  EXPECT_EQ(out.summary.outcome, SolveOutcome::kConverged) << out.summary.BriefReport();
+  // As accurate as the refinement left to run out its iterations.
+  SolverOptions idle = options;
+  idle.stall_tolerance = 0;
+  const Outcome all = SolveAndValidate(problem, idle);
+  EXPECT_GT(all.summary.ceres.iterations.size(), iterations.size() + 5);
+  EXPECT_LE(out.validation.max_abs_value_error, 1.01 * all.validation.max_abs_value_error);
+}
+
 }  // namespace
 }  // namespace xtfc

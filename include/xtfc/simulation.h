@@ -83,9 +83,7 @@ void ClosedLoopWithCost(const Problem& problem, const ControlLaw<Problem::kNumCo
   }
   dsdt[n] = problem.StateCost(s) + law.Cost(u);
 }
-}  // namespace internal
 
-namespace internal {
 // The integrators proper, compiled once in the library (Boost.Odeint stays out of the headers):
 // rate(s, dsdt) is the closed loop with its running cost as the extra state n, controller(x, u)
 // gives the u recorded beside each sample.

@@ -104,7 +104,8 @@ struct SolverOptions {
   // the features cannot fit the HJB (limits, capacity) it crawls by a fraction of a per cent a
   // step; a run that stopped only at max_num_iterations would read as not converged. (From a
   // poor start the first accepted steps can gain little before the fast ones: five, not two.)
-  // 0: off.
+  // It also stops at a rejected step whose predicted decrease is below the cost's own rounding
+  // (internal::StallStop): no shorter step could be verified either. 0: off, both.
   double stall_tolerance = 1e-2;
   JacobianType jacobian = JacobianType::kStructured;
   // The collocation points' weights in Steps 1b and 2 (hjb_residual.h). kRelative fits the

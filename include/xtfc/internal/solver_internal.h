@@ -83,13 +83,28 @@ class CostThreshold : public ceres::IterationCallback {
 };
 
 // Ends the minimisation once the cost fell by less than tolerance (relative) over the last
-// kStallSteps accepted steps (SolverOptions::stall_tolerance). Rejected steps do not count: a run of them is
-// the trust region shrinking towards a step that works.
+// kStallSteps accepted steps (SolverOptions::stall_tolerance). Rejected steps do not count: a run
+// of them is the trust region shrinking towards a step that works. Except at the fit's floor:
+// there the step's predicted decrease is below the rounding of the cost itself, so the measured
+// change is noise (tiny, of either sign) and larger than the prediction. A shorter step predicts
+// less still, so no step from this point can be verified, and the ~15 rejections that bring the
+// damping up to the Jacobian's scale (SolverOptions, min_lm_diagonal) would be idle. A rejection
+// from too long a step, far from the floor, changes the cost by far more than rounding.
 class StallStop : public ceres::IterationCallback {
  public:
   explicit StallStop(double tolerance) : tolerance_(tolerance) {}
   ceres::CallbackReturnType operator()(const ceres::IterationSummary& summary) override {
-    if (summary.iteration > 0 && !summary.step_is_successful) return ceres::SOLVER_CONTINUE;
+    if (summary.iteration > 0 && !summary.step_is_successful) {
+      if (summary.step_is_valid && summary.relative_decrease != 0) {
+        const double predicted = std::abs(summary.cost_change / summary.relative_decrease);
+        const double change = std::abs(summary.cost_change);
+        if (predicted < change && change <= kRoundingChange * summary.cost) {
+          stalled_ = true;
+          return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+        }
+      }
+      return ceres::SOLVER_CONTINUE;
+    }
     costs_.push_back(summary.cost);
     const size_t k = costs_.size();
     if (k > kStallSteps &&
@@ -101,6 +116,10 @@ class StallStop : public ceres::IterationCallback {
   }
   bool stalled() const { return stalled_; }
   static constexpr size_t kStallSteps = 5;
+  // A relative change of the cost this small, from a step predicted to change it less, is the
+  // rounding of the cost's evaluation: the residuals carry eps times the size of their terms,
+  // which at the floor are far larger than the residuals themselves.
+  static constexpr double kRoundingChange = 1e-6;
 
  private:
   double tolerance_;
