@@ -149,6 +149,9 @@ DEFINE_int32(rollout_intervals, kDefaults.rollouts.intervals,
              "RK4 intervals of each rollout over 20 LQR time constants (each cut in two).");
 DEFINE_int32(region_threads, kDefaults.region.num_threads,
              "Threads for the training region's closed-loop runs (results do not depend on it).");
+DEFINE_double(rollout_tolerance, kDefaults.rollouts.tolerance,
+              "No rollout fit while V agrees with its closed loop's realised cost to this, "
+              "relative, at every start (0: always fit).");
 DEFINE_int32(rollout_threads, kDefaults.rollouts.num_threads,
              "Threads for the rollouts (results do not depend on it).");
 // Verification against trajectory optimisation.
@@ -1356,6 +1359,7 @@ bool OptionsFromFlags(int num_states, SolverOptions* options, std::string* error
   options->rollouts.weight = FLAGS_rollout_weight;
   options->rollouts.intervals = FLAGS_rollout_intervals;
   options->rollouts.num_threads = FLAGS_rollout_threads;
+  options->rollouts.tolerance = FLAGS_rollout_tolerance;
   if (!StringToJacobianType(FLAGS_jacobian, &options->jacobian)) {
     *error = BadChoice("jacobian", FLAGS_jacobian, "structured, autodiff");
     return false;

@@ -18,6 +18,8 @@ bool RolloutOptions::IsValid(std::string* error) const {
     out << "rollout_intervals must be in [10, 1e6], got " << intervals;
   } else if (num_threads < 1) {
     out << "rollout_threads must be positive, got " << num_threads;
+  } else if (!(tolerance >= 0 && tolerance < 1)) {
+    out << "rollout_tolerance must be in [0, 1), got " << tolerance;
   } else {
     return true;
   }

@@ -288,6 +288,7 @@ TEST_F(DriverTest, BadInputFailsCleanly) {
       {"--rollout_weight=0", "--rollout_weight"},
       {"--rollout_rounds=11", "--rollout_rounds"},
       {"--rollout_threads=0", "--rollout_threads"},
+      {"--rollout_tolerance=1", "--rollout_tolerance"},
       // Another problem's parameters are not flags of this driver, even at their defaults.
       {"--mass=-5", "--mass: unknown flag"},
       {"--mass=1", "--mass: unknown flag"},

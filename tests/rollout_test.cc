@@ -119,6 +119,12 @@ TEST(RolloutCosts, OptionsValidation) {
   o = RolloutOptions();
   o.intervals = 5;
   EXPECT_FALSE(o.IsValid(&error));
+  for (const double tolerance : {-1e-3, 1.0, std::nan("")}) {
+    o = RolloutOptions();
+    o.tolerance = tolerance;
+    EXPECT_FALSE(o.IsValid(&error)) << tolerance;
+    EXPECT_NE(error.find("rollout_tolerance"), std::string::npos);
+  }
   SolverOptions solver;
   solver.rollouts.rounds = 0;
   EXPECT_FALSE(solver.IsValid(&error));
@@ -155,6 +161,39 @@ TEST(RolloutFit, BringsVToTheOptimumUnderLimits) {
   }
   EXPECT_LE(max_error[1], 1e-3);
   EXPECT_LT(4 * max_error[1], max_error[0]) << max_error[1] << " against " << max_error[0];
+}
+
+// The fit is skipped where V already agrees with its closed loop to the tolerance, and then
+// costs one simulation: the model is the one the HJB fit left, bit for bit. The same problem
+// with the tolerance at 0 is fitted, so the skip is the tolerance's doing.
+TEST(RolloutFit, SkippedWhereVAgreesWithItsClosedLoop) {
+  Nonlinear problem;
+  problem.control_limits.type = ControlLimitType::kClip;
+  problem.control_limits.lower.setConstant(-0.5);
+  problem.control_limits.upper.setConstant(0.5);
+  SolverOptions options;
+  options.rollouts.num_threads = 2;
+  options.rollouts.starts = 0;
+  ValueModel plain;
+  SolverSummary summary;
+  ASSERT_TRUE(Solve(problem, options, &plain, &summary)) << summary.message;
+  options.rollouts.starts = 100;
+  for (const double tolerance : {0.0, 0.5}) {
+    options.rollouts.tolerance = tolerance;
+    ValueModel model;
+    ASSERT_TRUE(Solve(problem, options, &model, &summary)) << summary.message;
+    ASSERT_EQ(summary.rollout_trajectories, 100);
+    ASSERT_GT(summary.rollout_initial_max_gap, 1e-4);
+    if (tolerance == 0) {
+      EXPECT_GE(summary.rollout_fits, 1);
+      continue;
+    }
+    ASSERT_LT(summary.rollout_initial_max_gap, tolerance);
+    EXPECT_EQ(summary.rollout_fits, 0);
+    EXPECT_EQ(summary.rollout_max_gap, summary.rollout_initial_max_gap);
+    EXPECT_NE(summary.rollout_note.find("not needed"), std::string::npos) << summary.rollout_note;
+    EXPECT_EQ(model.beta(), plain.beta());
+  }
 }
 
 }  // namespace

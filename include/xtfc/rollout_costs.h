@@ -57,6 +57,10 @@ struct RolloutOptions {
   int intervals = 800;
   // Threads for the runs (the result does not depend on it).
   int num_threads = 2;
+  // No fit while V already agrees with its closed loop's realised cost to this, relative, at
+  // every start and no run is lost: the fit trades HJB residual for that agreement, and below
+  // it there is none left to buy (the fits that help end near 1e-4 at the median). 0: always fit.
+  double tolerance = 1e-4;
   bool IsValid(std::string* error) const;
 };
 
