@@ -460,6 +460,29 @@ TEST(StallStop, EndsAtTheFloorNotOnALongStep) {
   EXPECT_FALSE(far.stalled());
 }
 
+// Policy iteration can leave the refinement at the floor: the first accepted step then changes
+// the cost by rounding, where the model predicted less still. That ends it; a small accepted
+// step that the model predicted larger, or one after a rejection (the damping raised, so the
+// step shortened), does not.
+TEST(StallStop, EndsAtAnAcceptedStepOfRounding) {
+  // Measured on xtfc_chain --oscillators=5 at 3000 x 30000: a change of 2.63e-16 on 2.62e-7,
+  // 2.89e6 times the model's prediction.
+  internal::StallStop floor(1e-2);
+  EXPECT_EQ(floor(Step(0, true, 2.619432e-7, 0, 0)), ceres::SOLVER_CONTINUE);
+  EXPECT_EQ(floor(Step(1, true, 2.619432e-7, 2.63e-16, 2.89e6)),
+            ceres::SOLVER_TERMINATE_SUCCESSFULLY);
+  EXPECT_TRUE(floor.stalled());
+
+  internal::StallStop real(1e-2);
+  EXPECT_EQ(real(Step(0, true, 1.0, 0, 0)), ceres::SOLVER_CONTINUE);
+  // The same tiny change where the model predicted a fall of 1e-3: a short step of a real descent.
+  EXPECT_EQ(real(Step(1, true, 1.0, 1e-9, 1e-6)), ceres::SOLVER_CONTINUE);
+  EXPECT_EQ(real(Step(2, false, 1.0, -0.5, -0.8)), ceres::SOLVER_CONTINUE);
+  // Rounding-sized and predicted so, but right after a rejection: the step was shortened.
+  EXPECT_EQ(real(Step(3, true, 1.0, 1e-9, 1.0)), ceres::SOLVER_CONTINUE);
+  EXPECT_FALSE(real.stalled());
+}
+
 // Left to run to the floor (no residual tolerance), the refinement does not spend the ~15
 // rejections that raise the damping there: it ends at the first step it cannot verify, no less
 // accurate.

@@ -177,7 +177,8 @@ struct ClosedLoopReport {
   // Of the learned policy.
   double converged_fraction = 0;
   double max_control_violation = 0;  // max over samples of the distance of u to the box
-  double median_cost_gap = 0;        // median of |J(x0) - V(x0)| / V(x0)
+  // Median of |J(x0) - V(x0)| / V(x0), J the realised cost plus x(T)^T P x(T) (P the LQR value).
+  double median_cost_gap = 0;
   double max_final_state_norm = 0;
   // Of the LQR comparison (NaN where LQR is not available).
   double lqr_converged_fraction = std::numeric_limits<double>::quiet_NaN();
@@ -212,8 +213,20 @@ MonteCarloResult RunMonteCarlo(const Problem& problem, const ValueModel& model,
   constexpr int m = Problem::kNumControls;
   const Policy<Problem> policy(problem, model);
   const Controller learned = LearnedController(policy);
+  LqrResult solved;
+  const LqrResult& lqr_result = internal::GivenOrSolvedLqr(problem, given_lqr, &solved);
   std::string lqr_error;
-  const Controller lqr = LqrController(problem, &lqr_error, given_lqr);
+  const Controller lqr = LqrController(problem, &lqr_error, &lqr_result);
+  // The realised cost plus the LQR value of what is left at the horizon: a run that has not
+  // come home by then (slow modes, a short --horizon) would otherwise read as cheaper than V.
+  auto realised = [&lqr_result](const Trajectory& run) {
+    double cost = run.cost.back();
+    if (lqr_result.success && run.completed) {
+      const Eigen::Map<const Eigen::Matrix<double, n, 1>> end(run.final_state(n));
+      cost += end.dot(lqr_result.p * end);
+    }
+    return cost;
+  };
   const Controller exact = ExactController(problem);
   const ControlLimits<m> limits = GetControlLimits(problem);
 
@@ -240,19 +253,21 @@ MonteCarloResult RunMonteCarlo(const Problem& problem, const ValueModel& model,
       }
     }
     const double v0 = model.Value(x0);
-    if (v0 > 0) gaps.push_back(std::abs(traj.cost.back() - v0) / v0);
+    const double cost = realised(traj);
+    if (v0 > 0) gaps.push_back(std::abs(cost - v0) / v0);
     if (lqr) {
       result.lqr.push_back(Simulate(problem, lqr, x0, options));
       const Trajectory& ref = result.lqr.back();
       lqr_converged += ref.completed && internal::Norm(ref.final_state(n), n) <=
                                             options.convergence_tolerance;
-      ratio_sum += traj.cost.back() / ref.cost.back();
+      const double lqr_cost = realised(ref);
+      ratio_sum += cost / lqr_cost;
       // Against an LQR run that did not converge either, the costs say nothing.
       const bool lqr_home = ref.completed && internal::Norm(ref.final_state(n), n) <=
                                                  options.convergence_tolerance;
       const bool home = final_norm <= options.convergence_tolerance;
       report.worse_than_lqr +=
-          lqr_home && (!home || traj.cost.back() > ref.cost.back() * (1 + kWorseThanLqrMargin));
+          lqr_home && (!home || cost > lqr_cost * (1 + kWorseThanLqrMargin));
     }
     if (exact) result.exact.push_back(Simulate(problem, exact, x0, options));
   }

@@ -89,7 +89,9 @@ class CostThreshold : public ceres::IterationCallback {
 // change is noise (tiny, of either sign) and larger than the prediction. A shorter step predicts
 // less still, so no step from this point can be verified, and the ~15 rejections that bring the
 // damping up to the Jacobian's scale (SolverOptions, min_lm_diagonal) would be idle. A rejection
-// from too long a step, far from the floor, changes the cost by far more than rounding.
+// from too long a step, far from the floor, changes the cost by far more than rounding. And
+// at an accepted step that changed the cost by no more than its rounding, as the model
+// predicted: the refinement started at the floor.
 class StallStop : public ceres::IterationCallback {
  public:
   explicit StallStop(double tolerance) : tolerance_(tolerance) {}
@@ -103,8 +105,24 @@ class StallStop : public ceres::IterationCallback {
           return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
         }
       }
+      rejected_ = true;
       return ceres::SOLVER_CONTINUE;
     }
+    // An accepted step, not shortened by rejections before it, that changed the cost by at most
+    // its rounding where the model predicted as little: the start was already the least-squares
+    // point of these features (policy iteration often leaves it there), and the next step, a
+    // factorisation as costly, could only be rejected at the floor.
+    if (summary.iteration > 0 && !rejected_ && summary.step_is_valid &&
+        summary.relative_decrease != 0) {
+      const double before = summary.cost + summary.cost_change;
+      const double predicted = std::abs(summary.cost_change / summary.relative_decrease);
+      if (std::abs(summary.cost_change) <= kRoundingChange * before &&
+          predicted <= kRoundingChange * before) {
+        stalled_ = true;
+        return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+      }
+    }
+    rejected_ = false;
     costs_.push_back(summary.cost);
     const size_t k = costs_.size();
     if (k > kStallSteps &&
@@ -125,6 +143,7 @@ class StallStop : public ceres::IterationCallback {
   double tolerance_;
   std::vector<double> costs_;
   bool stalled_ = false;
+  bool rejected_ = false;  // the last step was rejected
 };
 
 // The cost below which the refinement stops: rms(res) <= tol rms(r)  <=>
