@@ -65,6 +65,26 @@ TEST(MonteCarlo, LearnedDoubleIntegratorMatchesExactAndLqr) {
   EXPECT_LT(mc.report.median_cost_gap, 1e-4);
 }
 
+// Over a horizon far too short for the runs to come home, V still agrees with its closed loop:
+// what is left at the horizon is counted at x(T)^T P x(T), which here is V* itself.
+TEST(MonteCarlo, ShortHorizonCountsWhatIsLeft) {
+  const DoubleIntegrator problem;
+  ValueModel model;
+  SolverSummary summary;
+  ASSERT_TRUE(Solve(problem, SolverOptions(), &model, &summary));
+  SimulationOptions options;
+  options.horizon = 0.5;
+  const PointMatrix starts = SamplePoints(Sampling::kUniform, problem.domain.lower,
+                                          problem.domain.upper, 10, 4);
+  const MonteCarloResult mc = RunMonteCarlo(problem, model, starts, options);
+  EXPECT_EQ(mc.report.converged_fraction, 0.0);
+  EXPECT_LT(mc.report.median_cost_gap, 1e-4);
+  EXPECT_NEAR(mc.report.mean_cost_ratio_vs_lqr, 1.0, 1e-5);
+  // Without the tail the run's cost is well below V: the gap above is the tail's doing.
+  const double x0[2] = {starts(0, 0), starts(0, 1)};
+  EXPECT_LT(mc.learned[0].cost.back(), 0.9 * model.Value(x0));
+}
+
 // The clipped LQR comparison honours the box, and the tanh one stays inside it.
 TEST(LqrController, Limits) {
   Pendulum pendulum;
