@@ -84,6 +84,9 @@ DEFINE_string(linear_solver, "dense_normal_cholesky",
               "Ceres linear solver: dense_qr, dense_normal_cholesky, sparse_normal_cholesky, "
               "cgnr, iterative_schur, sparse_schur, dense_schur.");
 DEFINE_string(dense_linear_algebra_library, "eigen", "Ceres dense linear algebra: eigen or lapack.");
+DEFINE_int32(cgnr_from_neurons, kDefaults.cgnr_from_neurons,
+             "From this many neurons on, refine by cgnr where --linear_solver is "
+             "dense_normal_cholesky (0: never).");
 DEFINE_string(preconditioner, "identity", "Ceres preconditioner of cgnr: identity or jacobi.");
 DEFINE_double(eta, kDefaults.ceres.eta, "Ceres forcing sequence of the iterative linear solver "
                                         "(its relative model-decrease tolerance).");
@@ -1346,6 +1349,7 @@ bool OptionsFromFlags(int num_states, SolverOptions* options, std::string* error
   options->stall_tolerance = FLAGS_stall_tolerance;
   options->whiten = FLAGS_whiten;
   options->whitening_floor = FLAGS_whitening_floor;
+  options->cgnr_from_neurons = FLAGS_cgnr_from_neurons;
   if (!StringToTrainingRegion(FLAGS_training_region, &options->region.type)) {
     *error = BadChoice("training_region", FLAGS_training_region, "domain, trajectories");
     return false;

@@ -82,6 +82,10 @@ SolverOptions SolverOptions::ForDimension(int num_states) const {
   SolverOptions options = *this;
   options.model = model.ForDimension(num_states);
   if (options.num_points == 0) options.num_points = DefaultNumPoints(num_states);
+  if (options.cgnr_from_neurons > 0 && options.model.num_hidden >= options.cgnr_from_neurons &&
+      options.whiten && options.ceres.linear_solver_type == ceres::DENSE_NORMAL_CHOLESKY) {
+    options.ceres.linear_solver_type = ceres::CGNR;
+  }
   return options;
 }
 
@@ -89,6 +93,10 @@ bool SolverOptions::IsValid(std::string* error) const {
   if (!model.IsValid(error)) return false;
   if (!region.IsValid(error)) return false;
   if (!rollouts.IsValid(error)) return false;
+  if (cgnr_from_neurons < 0) {
+    *error = "cgnr_from_neurons must be >= 0 (0: never), got " + std::to_string(cgnr_from_neurons);
+    return false;
+  }
   if (num_points < 0) {
     *error = "num_points must be positive (or 0: from the dimension), got " +
              std::to_string(num_points);

@@ -26,17 +26,19 @@ bool ValueModelOptions::IsValid(std::string* error) const {
 
 int DefaultNumHidden(int num_states) {
   CHECK_GT(num_states, 0);
-  // Capped at six states' 1000: the dense algebra grows as M N^2 = 10 N^3 and each solve
-  // repeats it for the training region and the rollout fits, so larger defaults stop being
-  // interactive (README, "Defaults that follow the dimension").
-  constexpr int kByDimension[] = {100, 100, 100, 200, 400, 600};
-  return num_states < 6 ? kByDimension[num_states] : 1000;
+  // Past six states 1000 neurons are too few for the chain's quartic value (its degree <= 4
+  // monomials number 495 at eight states, 1001 at ten); capped at 3000, where the dense algebra
+  // (M N^2 = 10 N^3) keeps a ten-state solve within minutes (README, "Defaults that follow the
+  // dimension").
+  constexpr int kByDimension[] = {100, 100, 100, 200, 400, 600, 1000, 2000, 2000};
+  return num_states < 9 ? kByDimension[num_states] : 3000;
 }
 
 double DefaultWeightScale(int num_states) {
   CHECK_GT(num_states, 0);
-  constexpr double kByDimension[] = {0.5, 0.5, 0.5, 0.5, 0.125, 0.0625};
-  return num_states < 6 ? kByDimension[num_states] : 0.03125;
+  constexpr double kByDimension[] = {0.5, 0.5, 0.5, 0.5, 0.125, 0.0625, 0.03125, 0.0078125,
+                                     0.0078125};
+  return num_states < 9 ? kByDimension[num_states] : 0.00390625;
 }
 
 ValueModelOptions ValueModelOptions::ForDimension(int num_states) const {

@@ -289,6 +289,7 @@ TEST_F(DriverTest, BadInputFailsCleanly) {
       {"--rollout_rounds=11", "--rollout_rounds"},
       {"--rollout_threads=0", "--rollout_threads"},
       {"--rollout_tolerance=1", "--rollout_tolerance"},
+      {"--cgnr_from_neurons=-1", "--cgnr_from_neurons"},
       // Another problem's parameters are not flags of this driver, even at their defaults.
       {"--mass=-5", "--mass: unknown flag"},
       {"--mass=1", "--mass: unknown flag"},

@@ -131,15 +131,21 @@ TEST(RolloutCosts, OptionsValidation) {
   EXPECT_NE(error.find("rollout_rounds"), std::string::npos);
 }
 
+// Problem 2 under |u| <= 0.5 (clipped).
+Nonlinear LimitedNonlinear() {
+  Nonlinear problem;
+  problem.control_limits.type = ControlLimitType::kClip;
+  problem.control_limits.lower.setConstant(-0.5);
+  problem.control_limits.upper.setConstant(0.5);
+  return problem;
+}
+
 // Problem 2 under |u| <= 0.5 has no closed form. Without the rollout fit V is off by up to 4e-3
 // at these starts (an HJB residual of ~1e-3 integrated along the closed loop); with it, within
 // 1e-3 of trajectory optimisation's optimum, which shares nothing with the rollouts
 // but the problem.
 TEST(RolloutFit, BringsVToTheOptimumUnderLimits) {
-  Nonlinear problem;
-  problem.control_limits.type = ControlLimitType::kClip;
-  problem.control_limits.lower.setConstant(-0.5);
-  problem.control_limits.upper.setConstant(0.5);
+  const Nonlinear problem = LimitedNonlinear();
   SolverOptions options;
   const PointMatrix starts = SpreadPoints(problem.domain.lower, problem.domain.upper, 10, 7);
   VerificationOptions verify;
@@ -167,10 +173,7 @@ TEST(RolloutFit, BringsVToTheOptimumUnderLimits) {
 // costs one simulation: the model is the one the HJB fit left, bit for bit. The same problem
 // with the tolerance at 0 is fitted, so the skip is the tolerance's doing.
 TEST(RolloutFit, SkippedWhereVAgreesWithItsClosedLoop) {
-  Nonlinear problem;
-  problem.control_limits.type = ControlLimitType::kClip;
-  problem.control_limits.lower.setConstant(-0.5);
-  problem.control_limits.upper.setConstant(0.5);
+  const Nonlinear problem = LimitedNonlinear();
   SolverOptions options;
   options.rollouts.num_threads = 2;
   options.rollouts.starts = 0;

@@ -45,16 +45,23 @@ TEST(Simulate, OpenLoopMatchesTheClosedForm) {
   EXPECT_NEAR(t.cost.back(), expected, 1e-9);
 }
 
-TEST(MonteCarlo, LearnedDoubleIntegratorMatchesExactAndLqr) {
+// Problem 1 solved at the defaults, and ten seeded starts in its domain.
+struct SolvedDoubleIntegrator {
+  SolvedDoubleIntegrator() {
+    SolverSummary summary;
+    EXPECT_TRUE(Solve(problem, SolverOptions(), &model, &summary)) << summary.message;
+  }
   const DoubleIntegrator problem;
   ValueModel model;
-  SolverSummary summary;
-  ASSERT_TRUE(Solve(problem, SolverOptions(), &model, &summary));
-  SimulationOptions options;
-  options.horizon = 15;
   const PointMatrix starts = SamplePoints(Sampling::kUniform, problem.domain.lower,
                                           problem.domain.upper, 10, 4);
-  const MonteCarloResult mc = RunMonteCarlo(problem, model, starts, options);
+};
+
+TEST(MonteCarlo, LearnedDoubleIntegratorMatchesExactAndLqr) {
+  const SolvedDoubleIntegrator solved;
+  SimulationOptions options;
+  options.horizon = 15;
+  const MonteCarloResult mc = RunMonteCarlo(solved.problem, solved.model, solved.starts, options);
   EXPECT_EQ(mc.report.trajectories, 10);
   EXPECT_EQ(mc.report.converged_fraction, 1.0);
   EXPECT_EQ(mc.lqr.size(), 10u);
@@ -68,21 +75,15 @@ TEST(MonteCarlo, LearnedDoubleIntegratorMatchesExactAndLqr) {
 // Over a horizon far too short for the runs to come home, V still agrees with its closed loop:
 // what is left at the horizon is counted at x(T)^T P x(T), which here is V* itself.
 TEST(MonteCarlo, ShortHorizonCountsWhatIsLeft) {
-  const DoubleIntegrator problem;
-  ValueModel model;
-  SolverSummary summary;
-  ASSERT_TRUE(Solve(problem, SolverOptions(), &model, &summary));
+  const SolvedDoubleIntegrator solved;
   SimulationOptions options;
   options.horizon = 0.5;
-  const PointMatrix starts = SamplePoints(Sampling::kUniform, problem.domain.lower,
-                                          problem.domain.upper, 10, 4);
-  const MonteCarloResult mc = RunMonteCarlo(problem, model, starts, options);
+  const MonteCarloResult mc = RunMonteCarlo(solved.problem, solved.model, solved.starts, options);
   EXPECT_EQ(mc.report.converged_fraction, 0.0);
   EXPECT_LT(mc.report.median_cost_gap, 1e-4);
   EXPECT_NEAR(mc.report.mean_cost_ratio_vs_lqr, 1.0, 1e-5);
   // Without the tail the run's cost is well below V: the gap above is the tail's doing.
-  const double x0[2] = {starts(0, 0), starts(0, 1)};
-  EXPECT_LT(mc.learned[0].cost.back(), 0.9 * model.Value(x0));
+  EXPECT_LT(mc.learned[0].cost.back(), 0.9 * solved.model.Value(solved.starts.row(0).data()));
 }
 
 // The clipped LQR comparison honours the box, and the tanh one stays inside it.

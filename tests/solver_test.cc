@@ -405,6 +405,33 @@ TEST(Solve, RejectsBadOptionsAndProblems) {
   EXPECT_NE(summary.message.find("domain"), std::string::npos);
 }
 
+// The refinement's linear solver follows the neurons: the default normal equations up to
+// cgnr_from_neurons, CGNR from there; a solver chosen explicitly, 0, or no whitening keep theirs.
+TEST(SolverOptions, CgnrFromTheNeuronsOn) {
+  const SolverOptions defaults;
+  EXPECT_EQ(defaults.ForDimension(6).ceres.linear_solver_type, ceres::DENSE_NORMAL_CHOLESKY);
+  EXPECT_EQ(defaults.ForDimension(10).model.num_hidden, 3000);
+  EXPECT_EQ(defaults.ForDimension(10).ceres.linear_solver_type, ceres::CGNR);
+  SolverOptions options;
+  options.model.num_hidden = 1999;
+  EXPECT_EQ(options.ForDimension(2).ceres.linear_solver_type, ceres::DENSE_NORMAL_CHOLESKY);
+  options.model.num_hidden = 2000;
+  EXPECT_EQ(options.ForDimension(2).ceres.linear_solver_type, ceres::CGNR);
+  options.ceres.linear_solver_type = ceres::DENSE_QR;
+  EXPECT_EQ(options.ForDimension(2).ceres.linear_solver_type, ceres::DENSE_QR);
+  options = SolverOptions();
+  options.model.num_hidden = 3000;
+  options.cgnr_from_neurons = 0;
+  EXPECT_EQ(options.ForDimension(2).ceres.linear_solver_type, ceres::DENSE_NORMAL_CHOLESKY);
+  options.cgnr_from_neurons = 2000;
+  options.whiten = false;
+  EXPECT_EQ(options.ForDimension(2).ceres.linear_solver_type, ceres::DENSE_NORMAL_CHOLESKY);
+  options.cgnr_from_neurons = -1;
+  std::string error;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("cgnr_from_neurons"), std::string::npos) << error;
+}
+
 // The defaults (Hessian constraint, trajectory region) on the closed forms: a quadratic V* is
 // the LQR value, which the constraint holds exactly with beta = 0; a non-quadratic one
 // (QuarticValue) still needs the features, and reaches it.

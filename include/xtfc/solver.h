@@ -123,6 +123,12 @@ struct SolverOptions {
   // CG iterations per step at 1000 and 3000 neurons (against ~20 and ~120 at the
   // policy-iteration floor, damping_floor); 0 keeps that floor. Direct linear solvers ignore it.
   double whitening_floor = 1e-22;
+  // From this many neurons on, ForDimension refines by CGNR where ceres.linear_solver_type is
+  // the default DENSE_NORMAL_CHOLESKY (and whiten is set): Ceres 2.1 forms J^T J single-threaded
+  // in the Eigen built into Debian's libceres, ~3x a CGNR iteration or a policy-iteration step
+  // at 3000 neurons, and there the refinement starts at policy iteration's floor, where the
+  // whitening is fresh. 0: never.
+  int cgnr_from_neurons = 2000;
   ceres::Solver::Options ceres;
   // Refinement is skipped when ceres.max_num_iterations is 0.
 
