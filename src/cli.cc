@@ -154,7 +154,7 @@ DEFINE_int32(region_threads, kDefaults.region.num_threads,
              "Threads for the training region's closed-loop runs (results do not depend on it).");
 DEFINE_double(rollout_tolerance, kDefaults.rollouts.tolerance,
               "No rollout fit while V agrees with its closed loop's realised cost to this, "
-              "relative, at every start (0: always fit).");
+              "relative, at the worst start and to a tenth of it at the median (0: always fit).");
 DEFINE_int32(rollout_threads, kDefaults.rollouts.num_threads,
              "Threads for the rollouts (results do not depend on it).");
 // Verification against trajectory optimisation.

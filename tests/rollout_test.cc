@@ -192,6 +192,7 @@ TEST(RolloutFit, SkippedWhereVAgreesWithItsClosedLoop) {
       continue;
     }
     ASSERT_LT(summary.rollout_initial_max_gap, tolerance);
+    ASSERT_LT(summary.rollout_initial_median_gap, 0.1 * tolerance);
     EXPECT_EQ(summary.rollout_fits, 0);
     EXPECT_EQ(summary.rollout_max_gap, summary.rollout_initial_max_gap);
     EXPECT_NE(summary.rollout_note.find("not needed"), std::string::npos) << summary.rollout_note;

@@ -57,10 +57,11 @@ struct RolloutOptions {
   int intervals = 800;
   // Threads for the runs (the result does not depend on it).
   int num_threads = 2;
-  // No fit while V already agrees with its closed loop's realised cost to this, relative, at
-  // every start and no run is lost: the fit trades HJB residual for that agreement, and below
-  // it there is none left to buy (the fits that help end near 1e-4 at the median). 0: always fit.
-  double tolerance = 1e-4;
+  // No fit while V already agrees with its closed loop's realised cost, relative, to this at
+  // the worst start and to a tenth of it at the median, with no run lost: the fit trades HJB
+  // residual for that agreement, and there is none left to buy (the fits that help end near
+  // 1e-4 at the median and 1e-3 at the worst). 0: always fit.
+  double tolerance = 1e-3;
   bool IsValid(std::string* error) const;
 };
 

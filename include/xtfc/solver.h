@@ -724,7 +724,8 @@ bool Solve(const Problem& problem, const SolverOptions& given, ValueModel* model
     initial_median_gap = data.median_gap;
     initial_max_gap = data.max_gap;
     for (int round = 0; round < options.rollouts.rounds && data.costs.size() > 0; ++round) {
-      if (data.unsettled == 0 && data.max_gap <= options.rollouts.tolerance) {
+      if (data.unsettled == 0 && data.max_gap <= options.rollouts.tolerance &&
+          data.median_gap <= 0.1 * options.rollouts.tolerance) {
         rollout_note = round == 0 ? "not needed: V agrees with its closed loop to the tolerance"
                                   : "stopped: V agrees with its closed loop to the tolerance";
         break;
