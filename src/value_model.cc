@@ -123,8 +123,18 @@ double ValueModel::RoundingScale(const double* x) const {
 }
 
 void ValueModel::FeatureSlopes(const double* x, double* d) const {
-  for (int j = 0; j < num_hidden(); ++j) {
-    const double z = PreActivation(j, x);
+  // The pre-activations column by column (contiguous, so it vectorises): the collocation set
+  // recomputes these per point and evaluation where it does not cache them.
+  const int num = num_hidden();
+  // The sums run in PreActivation's order, so the slopes are the same to the last bit.
+  for (int j = 0; j < num; ++j) d[j] = biases_[j];
+  for (int i = 0; i < num_states(); ++i) {
+    const double* w = weights_.col(i).data();
+    const double xi = x[i];
+    for (int j = 0; j < num; ++j) d[j] += w[j] * xi;
+  }
+  for (int j = 0; j < num; ++j) {
+    const double z = d[j];
     d[j] = ActivationDerivative(options_.activation, options_.slope, z) - slope_at_origin_[j] -
            curvature_at_origin_[j] * (z - biases_[j]);
   }

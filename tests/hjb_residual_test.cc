@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <memory>
+#include <thread>
 #include <vector>
 
 #include "tests/test_problems.h"
@@ -61,6 +62,33 @@ TEST(HjbResidual, StructuredMatchesAutoDiffWithLimits) {
     // The random beta must drive some points into the limit, or the test proves little.
     EXPECT_GT(saturated, 5) << ControlLimitTypeToString(type);
   }
+}
+
+// A set too large to cache its M x N slopes recomputes them per evaluation: the same residuals
+// and Jacobian rows to the last bit, from every thread (each has its own scratch row).
+TEST(HjbResidual, UncachedSlopesAreTheCachedOnes) {
+  const Nonlinear problem;
+  ValueModel model = testing::RandomModel(problem, 40, 4);
+  const PointMatrix points = testing::RandomPoints(problem, 30, 9);
+  const CollocationSet<2, 1> cached(problem, model, points);
+  const CollocationSet<2, 1> uncached(problem, model, points, ResidualWeighting::kUniform, 0);
+  ASSERT_TRUE(cached.slopes_cached());
+  ASSERT_FALSE(uncached.slopes_cached());
+  const ControlLaw<1> law = MakeControlLaw(problem);
+  auto evaluate = [&](const CollocationSet<2, 1>& set, std::vector<double>* out) {
+    out->assign(points.rows() * 41, 0);
+    for (int i = 0; i < set.num_points(); ++i) {
+      double* row = out->data() + 41 * i;
+      ASSERT_TRUE(EvaluateHjbPoint(set, model, law, i, model.beta().data(), row, row + 1));
+    }
+  };
+  std::vector<double> a, b, c;
+  evaluate(cached, &a);
+  evaluate(uncached, &b);
+  EXPECT_EQ(a, b);
+  std::thread other([&] { evaluate(uncached, &c); });
+  other.join();
+  EXPECT_EQ(a, c);
 }
 
 TEST(HjbResidual, NonFiniteResidualIsRejected) {

@@ -81,24 +81,27 @@ class CollocationSet {
  public:
   template <typename Problem>
   CollocationSet(const Problem& problem, const ValueModel& model, const PointMatrix& points,
-                 ResidualWeighting weighting = ResidualWeighting::kUniform)
+                 ResidualWeighting weighting = ResidualWeighting::kUniform,
+                 double slope_cache_bytes = kSlopeCacheBytes)
       : points_(points),
         drift_(points.rows(), kNumStates),
         input_(points.rows(), kNumStates * kNumControls),
         state_cost_(points.rows()),
-        slopes_(points.rows(), model.num_hidden()),
+        features_(model),
         quadratic_gradient_(points.rows(), kNumStates),
         weights_(points.rows()),
         weight_(1.0 / std::sqrt(static_cast<double>(points.rows()))) {
     static_assert(Problem::kNumStates == kNumStates && Problem::kNumControls == kNumControls,
                   "CollocationSet dimensions differ from the problem's");
     CHECK_EQ(points.cols(), kNumStates);
+    const double slope_bytes = 8.0 * static_cast<double>(points.rows()) * model.num_hidden();
+    if (slope_bytes <= slope_cache_bytes) slopes_.resize(points.rows(), model.num_hidden());
     for (int i = 0; i < num_points(); ++i) {
       const double* xi = x(i);
       problem.Drift(xi, drift_.row(i).data());
       problem.InputMatrix(xi, input_.row(i).data());
       state_cost_[i] = problem.StateCost(xi);
-      model.FeatureSlopes(xi, slopes_.row(i).data());
+      if (slopes_.rows() > 0) model.FeatureSlopes(xi, slopes_.row(i).data());
       model.QuadraticGradient(xi, quadratic_gradient_.row(i).data());
     }
     weights_.setConstant(weight_);
@@ -116,7 +119,18 @@ class CollocationSet {
   const double* drift(int i) const { return drift_.row(i).data(); }
   const double* input(int i) const { return input_.row(i).data(); }
   double state_cost(int i) const { return state_cost_[i]; }
-  const double* slopes(int i) const { return slopes_.row(i).data(); }
+  // d_j(x_i), j < N: the cached row, or computed into scratch (N values) where the cache would
+  // exceed kSlopeCacheBytes.
+  const double* slopes(int i, double* scratch) const {
+    if (slopes_.rows() > 0) return slopes_.row(i).data();
+    features_.FeatureSlopes(x(i), scratch);
+    return scratch;
+  }
+  bool slopes_cached() const { return slopes_.rows() > 0; }
+  // The slopes are cached up to this size: an M x N matrix, as large as the Jacobian itself,
+  // which would double the solve's memory at large sizes. Above it each evaluation recomputes
+  // them (one exp per point and neuron), a fraction of the step's M N^2 algebra.
+  static constexpr double kSlopeCacheBytes = 256e6;
   // 2 P x_i: the model's fixed quadratic part's gradient (value_model.h).
   const double* quadratic_gradient(int i) const { return quadratic_gradient_.row(i).data(); }
   // 1 / sqrt(M), and point i's weight (that times its ResidualWeighting factor).
@@ -129,7 +143,8 @@ class CollocationSet {
   RowMajor drift_;
   RowMajor input_;
   Eigen::VectorXd state_cost_;
-  RowMajor slopes_;  // M x N: d_j(x_i)
+  ValueModel features_;  // the model's features (w, b; beta unused), for uncached slopes
+  RowMajor slopes_;  // M x N: d_j(x_i), or empty
   RowMajor quadratic_gradient_;  // M x n
   Eigen::VectorXd weights_;
   double weight_;
@@ -181,14 +196,21 @@ ceres::CostFunction* MakeAutoDiffHjbCost(const CollocationSet<kNumStates, kNumCo
 }
 
 // Point i's weighted residual at beta and, if jacobian is not null, its structured Jacobian row
-// (N values): weight d_j(x_i) w_j . f(x_i, u*). False on a non-finite residual. No allocation.
+// (N values): weight d_j(x_i) w_j . f(x_i, u*). False on a non-finite residual. No allocation
+// (but a thread's first uncached call, which sizes its scratch row).
 template <int kNumStates, int kNumControls>
 bool EvaluateHjbPoint(const CollocationSet<kNumStates, kNumControls>& set, const ValueModel& model,
                       const ControlLaw<kNumControls>& law, int i, const double* beta_values,
                       double* residual, double* jacobian) {
   const int num_hidden = model.num_hidden();
   const Eigen::Map<const Eigen::ArrayXd> beta(beta_values, num_hidden);
-  const Eigen::Map<const Eigen::ArrayXd> d(set.slopes(i), num_hidden);
+  double* scratch = nullptr;
+  if (!set.slopes_cached()) {
+    static thread_local std::vector<double> row;
+    if (static_cast<int>(row.size()) < num_hidden) row.resize(num_hidden);
+    scratch = row.data();
+  }
+  const Eigen::Map<const Eigen::ArrayXd> d(set.slopes(i, scratch), num_hidden);
   const Eigen::MatrixXd& w = model.weights();
   double vx[kNumStates];
   const double* offset = set.quadratic_gradient(i);
