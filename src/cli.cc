@@ -1300,11 +1300,16 @@ bool ParseProblemParameters(int num_states, int num_controls, const ParameterLoo
 }
 
 // Refuses sizes whose dense matrices cannot fit in this machine's memory, before any work: the
-// solve holds about three (M + N) x N double matrices (the warm start's and policy iteration's QR
-// workspace, Ceres' Jacobian, the whitened rows), M growing by the training region's share.
+// solve holds one (M + N) x N double matrix at a time (the warm start's and policy iteration's QR
+// workspace, then Ceres' Jacobian), M growing by the training region's share, plus the feature
+// slopes where they are cached (at most kSlopeCacheBytes) and a quarter for the rest (whitening,
+// per-thread rows, the collocation set's other data).
 bool CheckMemory(int num_points, int num_hidden, double point_share, std::string* error) {
-  const double rows = num_points * (1.0 + point_share) + num_hidden;
-  const double bytes = 3.0 * 8.0 * rows * num_hidden;
+  const double points = num_points * (1.0 + point_share);
+  const double rows = points + num_hidden;
+  const double slopes = 8.0 * points * num_hidden;
+  const double bytes =
+      1.25 * 8.0 * rows * num_hidden + (slopes <= kSlopeCacheBytes ? slopes : 0.0);
   const double memory = static_cast<double>(sysconf(_SC_PHYS_PAGES)) * sysconf(_SC_PAGE_SIZE);
   if (memory > 0 && bytes > 0.8 * memory) {
     std::ostringstream out;

@@ -75,6 +75,12 @@ T HjbResidual(const ControlLaw<kNumControls>& law, const double* a, const double
   return res;
 }
 
+// A collocation set caches its feature slopes up to this size. They are an M x N matrix, as
+// large as the Jacobian itself, which would double a large solve's memory; above it each
+// evaluation recomputes them (one exp per point and neuron, a fraction of a step's M N^2 algebra:
+// +15-20% per policy-iteration step and LM iteration at 2000 x 20000).
+constexpr double kSlopeCacheBytes = 256e6;
+
 // Everything about the collocation points that does not depend on beta.
 template <int kNumStates, int kNumControls>
 class CollocationSet {
@@ -127,10 +133,6 @@ class CollocationSet {
     return scratch;
   }
   bool slopes_cached() const { return slopes_.rows() > 0; }
-  // The slopes are cached up to this size: an M x N matrix, as large as the Jacobian itself,
-  // which would double the solve's memory at large sizes. Above it each evaluation recomputes
-  // them (one exp per point and neuron), a fraction of the step's M N^2 algebra.
-  static constexpr double kSlopeCacheBytes = 256e6;
   // 2 P x_i: the model's fixed quadratic part's gradient (value_model.h).
   const double* quadratic_gradient(int i) const { return quadratic_gradient_.row(i).data(); }
   // 1 / sqrt(M), and point i's weight (that times its ResidualWeighting factor).
