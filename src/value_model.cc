@@ -123,10 +123,10 @@ double ValueModel::RoundingScale(const double* x) const {
 }
 
 void ValueModel::FeatureSlopes(const double* x, double* d) const {
-  // The pre-activations column by column (contiguous, so it vectorises): the collocation set
-  // recomputes these per point and evaluation where it does not cache them.
+  // The pre-activations column by column, contiguous so that it vectorises (the collocation set
+  // recomputes these per point and evaluation where it does not cache them), summed in
+  // PreActivation's order so that the slopes are the same to the last bit.
   const int num = num_hidden();
-  // The sums run in PreActivation's order, so the slopes are the same to the last bit.
   for (int j = 0; j < num; ++j) d[j] = biases_[j];
   for (int i = 0; i < num_states(); ++i) {
     const double* w = weights_.col(i).data();

@@ -77,8 +77,8 @@ T HjbResidual(const ControlLaw<kNumControls>& law, const double* a, const double
 
 // A collocation set caches its feature slopes up to this size. They are an M x N matrix, as
 // large as the Jacobian itself, which would double a large solve's memory; above it each
-// evaluation recomputes them (one exp per point and neuron, a fraction of a step's M N^2 algebra:
-// +15-20% per policy-iteration step and LM iteration at 2000 x 20000).
+// evaluation recomputes them: one exp per point and neuron, small beside a step's M N^2 algebra
+// (README, "Defaults that follow the dimension").
 constexpr double kSlopeCacheBytes = 256e6;
 
 // Everything about the collocation points that does not depend on beta.
@@ -93,7 +93,6 @@ class CollocationSet {
         drift_(points.rows(), kNumStates),
         input_(points.rows(), kNumStates * kNumControls),
         state_cost_(points.rows()),
-        features_(model),
         quadratic_gradient_(points.rows(), kNumStates),
         weights_(points.rows()),
         weight_(1.0 / std::sqrt(static_cast<double>(points.rows()))) {
@@ -101,7 +100,11 @@ class CollocationSet {
                   "CollocationSet dimensions differ from the problem's");
     CHECK_EQ(points.cols(), kNumStates);
     const double slope_bytes = 8.0 * static_cast<double>(points.rows()) * model.num_hidden();
-    if (slope_bytes <= slope_cache_bytes) slopes_.resize(points.rows(), model.num_hidden());
+    if (slope_bytes <= slope_cache_bytes) {
+      slopes_.resize(points.rows(), model.num_hidden());
+    } else {
+      features_ = model;
+    }
     for (int i = 0; i < num_points(); ++i) {
       const double* xi = x(i);
       problem.Drift(xi, drift_.row(i).data());
@@ -145,7 +148,7 @@ class CollocationSet {
   RowMajor drift_;
   RowMajor input_;
   Eigen::VectorXd state_cost_;
-  ValueModel features_;  // the model's features (w, b; beta unused), for uncached slopes
+  ValueModel features_;  // where the slopes are not cached: the model's w and b (beta unused)
   RowMajor slopes_;  // M x N: d_j(x_i), or empty
   RowMajor quadratic_gradient_;  // M x n
   Eigen::VectorXd weights_;

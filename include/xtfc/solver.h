@@ -125,9 +125,9 @@ struct SolverOptions {
   double whitening_floor = 1e-22;
   // From this many neurons on, ForDimension refines by CGNR where ceres.linear_solver_type is
   // the default DENSE_NORMAL_CHOLESKY (and whiten is set): Ceres 2.1 forms J^T J single-threaded
-  // in the Eigen built into Debian's libceres, ~3x a CGNR iteration or a policy-iteration step
-  // at 3000 neurons, and there the refinement starts at policy iteration's floor, where the
-  // whitening is fresh. 0: never.
+  // in the Eigen built into Debian's libceres, so at these sizes it costs several CGNR
+  // iterations, and the refinement starts at policy iteration's floor, where the whitening is
+  // fresh (README, "Defaults that follow the dimension"). 0: never.
   int cgnr_from_neurons = 2000;
   ceres::Solver::Options ceres;
   // Refinement is skipped when ceres.max_num_iterations is 0.
