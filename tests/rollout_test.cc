@@ -200,5 +200,48 @@ TEST(RolloutFit, SkippedWhereVAgreesWithItsClosedLoop) {
   }
 }
 
+// With data, policy-iteration steps are Gauss-Newton steps of the rollout fit's whole problem
+// (HJB and data rows, one LAPACK QR each), and Ceres' LM minimises the same cost: from the same
+// start, either alone ends at the same cost, and both fit the data better than the start did.
+TEST(RolloutFit, PolicyIterationWithDataMinimisesTheFitsCost) {
+  const Nonlinear problem = LimitedNonlinear();
+  SolverOptions options;
+  options.rollouts.starts = 0;
+  ValueModel plain;
+  SolverSummary summary;
+  ASSERT_TRUE(Solve(problem, options, &plain, &summary)) << summary.message;
+  RolloutOptions rollouts;
+  rollouts.starts = 50;
+  rollouts.num_threads = 2;
+  const RolloutCosts data = SampleRolloutCosts(problem, plain, problem.domain.lower,
+                                               problem.domain.upper, rollouts, 3);
+  ASSERT_GT(data.costs.size(), 0u);
+  ASSERT_GT(data.median_gap, 1e-5);
+  const PointMatrix points = SamplePoints(Sampling::kHalton, problem.domain.lower,
+                                          problem.domain.upper, 2000, 5);
+  double final_cost[2];
+  for (const bool by_policy_iteration : {true, false}) {
+    SolverOptions fit = options;
+    fit.policy_iterations = by_policy_iteration ? 8 : 0;
+    fit.ceres.max_num_iterations = by_policy_iteration ? 0 : 100;
+    fit.stall_tolerance = 0;
+    fit.residual_tolerance = 0;
+    fit.ceres.function_tolerance = 1e-14;
+    ValueModel model;
+    ASSERT_TRUE(SolveOnPoints(problem, fit, points, problem.domain.lower, problem.domain.upper,
+                              &model, &summary, &plain, &data))
+        << summary.message;
+    if (by_policy_iteration) {
+      EXPECT_GE(summary.policy_iterations, 1);
+      EXPECT_FALSE(summary.refined);
+    }
+    final_cost[by_policy_iteration] = summary.final_cost;
+    const RolloutCosts after = SampleRolloutCosts(problem, model, problem.domain.lower,
+                                                  problem.domain.upper, rollouts, 3);
+    EXPECT_LT(after.median_gap, 0.1 * data.median_gap) << by_policy_iteration;
+  }
+  EXPECT_NEAR(final_cost[1], final_cost[0], 1e-5 * final_cost[0]);
+}
+
 }  // namespace
 }  // namespace xtfc

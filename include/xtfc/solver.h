@@ -291,14 +291,17 @@ bool WarmStartFit(const Problem& problem, WarmStart warm_start, double regulariz
 // floor relative to the columns (see RegularizedLeastSquares). By the envelope theorem this is
 // the Gauss-Newton step of the refinement's own least-squares problem. whitening, if given,
 // gets the QR's factors: the whitening at beta_k (whitening.h). workspace as for WarmStartFit.
+// data, if given, adds its rows to the least-squares problem (and to the whitening): the step
+// is then the Gauss-Newton step of the rollout fit's problem.
 template <int n, int m>
 bool PolicyIterationStep(const CollocationSet<n, m>& set, const ControlLaw<m>& law, double lambda,
                          double floor, ValueModel* model, std::string* error,
-                         Whitening* whitening = nullptr, Eigen::MatrixXd* workspace = nullptr) {
+                         Whitening* whitening = nullptr, Eigen::MatrixXd* workspace = nullptr,
+                         const internal::DataRows* data = nullptr) {
   Eigen::MatrixXd local;
   Eigen::MatrixXd& jacobian = workspace != nullptr ? *workspace : local;
   Eigen::VectorXd rhs;
-  if (!internal::FillPolicySystem(set, law, *model, &jacobian, &rhs, error)) return false;
+  if (!internal::FillPolicySystem(set, law, *model, &jacobian, &rhs, error, data)) return false;
   Eigen::VectorXd beta;
   if (!internal::RegularizedLeastSquares(&jacobian, rhs, lambda, floor, &beta, error, nullptr,
                                          whitening)) {
@@ -308,15 +311,17 @@ bool PolicyIterationStep(const CollocationSet<n, m>& set, const ControlLaw<m>& l
   return true;
 }
 
-// The whitening at the model's beta (one dense QR, as a policy-iteration step without the step).
+// The whitening at the model's beta (one dense QR, as a policy-iteration step without the step),
+// of the HJB rows and data's rows if given.
 template <int n, int m>
 bool ComputeWhitening(const CollocationSet<n, m>& set, const ControlLaw<m>& law, double lambda,
                       double floor, const ValueModel& model, Whitening* whitening,
-                      std::string* error, Eigen::MatrixXd* workspace = nullptr) {
+                      std::string* error, Eigen::MatrixXd* workspace = nullptr,
+                      const internal::DataRows* data = nullptr) {
   Eigen::MatrixXd local;
   Eigen::MatrixXd& jacobian = workspace != nullptr ? *workspace : local;
   Eigen::VectorXd rhs;
-  if (!internal::FillPolicySystem(set, law, model, &jacobian, &rhs, error)) return false;
+  if (!internal::FillPolicySystem(set, law, model, &jacobian, &rhs, error, data)) return false;
   Eigen::VectorXd unused;
   return internal::RegularizedLeastSquares(&jacobian, rhs, lambda, floor, &unused, error,
                                            nullptr, whitening);
@@ -332,13 +337,17 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
             const Whitening* whitening = nullptr, const RolloutCosts* data = nullptr) {
   const int num_hidden = model->num_hidden();
   const bool whiten = options.whiten;
+  internal::DataRows data_rows;
+  if (data != nullptr && data->costs.size() > 0) {
+    data_rows = internal::ValueDataRows(set, *model, *data, options.rollouts.weight);
+  }
   std::unique_ptr<WhitenedHjb<n, m>> whitened;
   if (whiten) {
     Whitening factors;
     if (whitening != nullptr && whitening->size() == num_hidden && whitening->IsValid()) {
       factors = *whitening;
     } else if (!ComputeWhitening(set, law, options.regularization, options.damping_floor,
-                                 *model, &factors, &summary->message)) {
+                                 *model, &factors, &summary->message, nullptr, &data_rows)) {
       return false;
     }
     // The floor is for CG's spectrum; direct solvers do better without it (pendulum, before
@@ -364,10 +373,9 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
                : MakeHjbCost(options.jacobian, &set, model, &law, i);
     problem.AddResidualBlock(cost, nullptr, parameters);
   }
-  if (data != nullptr && data->costs.size() > 0) {
-    Eigen::MatrixXd d;
-    Eigen::VectorXd target;
-    internal::ValueDataRows(set, *model, *data, options.rollouts.weight, &d, &target);
+  if (data_rows.rows() > 0) {
+    Eigen::MatrixXd d = std::move(data_rows.d);
+    Eigen::VectorXd target = std::move(data_rows.target);
     if (whiten) {
       // Rows j of D become j S^-1 R^-1: D beta = (D S^-1 R^-1) gamma.
       Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rows = d;
@@ -490,21 +498,25 @@ bool SolveOnPoints(const Problem& problem, const SolverOptions& given, const Poi
   const internal::Stopwatch policy_iteration;
   // The same relative damping floor as the LM diagonal: policy-iteration steps are undamped
   // Gauss-Newton steps for a fixed policy. With no trust region to reject a bad one, a step is
-  // kept only if it lowers the cost; the first that does not ends Step 1b.
-  double cost = summary->warm_start_cost;
+  // kept only if it lowers the cost; the first that does not ends Step 1b. With data the steps
+  // carry its rows too: Gauss-Newton steps of the rollout fit's problem, by LAPACK's threaded QR
+  // rather than Ceres' single-threaded normal equations.
+  const bool with_data = data != nullptr && data->costs.size() > 0;
+  internal::DataRows data_rows;
+  if (with_data) data_rows = internal::ValueDataRows(set, *model, *data, options.rollouts.weight);
+  double cost = summary->warm_start_cost + data_rows.Cost(model->beta());
   const double converged = internal::CostThresholdFor(set, options.residual_tolerance);
   // The last step's QR whitens the refinement (the Jacobian at its start point, one step
   // behind the refinement's own start; whitening needs only a nearby point).
   Whitening whitening;
-  const bool with_data = data != nullptr && data->costs.size() > 0;
-  const int policy_iterations = with_data ? 0 : options.policy_iterations;
-  for (int k = 0; k < policy_iterations && !(cost <= converged); ++k) {
+  for (int k = 0; k < options.policy_iterations && (with_data || !(cost <= converged)); ++k) {
     const Eigen::VectorXd previous = model->beta();
     if (!PolicyIterationStep(set, law, options.regularization, options.damping_floor,
-                             model, &summary->message, &whitening, &workspace)) {
+                             model, &summary->message, &whitening, &workspace, &data_rows)) {
       return false;
     }
-    const double next = internal::HjbCost(set, *model, law, options.regularization);
+    const double next = internal::HjbCost(set, *model, law, options.regularization) +
+                        data_rows.Cost(model->beta());
     if (!(next < cost)) {
       *model->mutable_beta() = previous;
       summary->policy_iteration_rejected = true;
@@ -529,7 +541,7 @@ bool SolveOnPoints(const Problem& problem, const SolverOptions& given, const Poi
     const internal::Stopwatch refine;
     if (options.whiten && whitening.size() == 0 &&
         !ComputeWhitening(set, law, options.regularization, options.damping_floor,
-                          *model, &whitening, &summary->message, &workspace)) {
+                          *model, &whitening, &summary->message, &workspace, &data_rows)) {
       return false;
     }
     // Ceres allocates its own Jacobian; the QR buffer is no longer needed.

@@ -175,16 +175,33 @@ double HjbCost(const CollocationSet<n, m>& set, const ValueModel& model,
 }
 
 
+// Value data as linear rows D beta - d of the least-squares problem (ValueDataRows).
+struct DataRows {
+  Eigen::MatrixXd d;
+  Eigen::VectorXd target;
+  int rows() const { return static_cast<int>(target.size()); }
+  // 1/2 ||D beta - d||^2, the rows' share of the cost.
+  double Cost(const Eigen::VectorXd& beta) const {
+    return rows() > 0 ? 0.5 * (d * beta - target).squaredNorm() : 0.0;
+  }
+};
+
 // The policy-iteration least-squares system at the model's beta: rows 0..M-1 of *jacobian get
-// the structured Jacobian (the rest is left for RegularizedLeastSquares), *rhs = J beta - res.
+// the structured Jacobian, the next K the data rows if given (the rest is left for
+// RegularizedLeastSquares), *rhs = J beta - res, then d.
 template <int n, int m>
 bool FillPolicySystem(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
                       const ValueModel& model, Eigen::MatrixXd* jacobian, Eigen::VectorXd* rhs,
-                      std::string* error) {
+                      std::string* error, const DataRows* data = nullptr) {
   const int num_points = set.num_points();
   const int num_hidden = model.num_hidden();
-  jacobian->resize(num_points + num_hidden, num_hidden);
-  rhs->resize(num_points);
+  const int num_data = data != nullptr ? data->rows() : 0;
+  jacobian->resize(num_points + num_data + num_hidden, num_hidden);
+  rhs->resize(num_points + num_data);
+  if (num_data > 0) {
+    jacobian->middleRows(num_points, num_data) = data->d;
+    rhs->tail(num_data) = data->target;
+  }
   Eigen::VectorXd row(num_hidden);
   for (int i = 0; i < num_points; ++i) {
     double res = 0;
@@ -227,25 +244,26 @@ class LinearResiduals final : public ceres::CostFunction {
 // The rollout data's residuals weight * rms(r) * (V(x_k) - J_k) / J_k / sqrt(K), as rows
 // D beta - d (V is affine in beta).
 template <int n, int m>
-void ValueDataRows(const CollocationSet<n, m>& set, const ValueModel& model,
-                   const RolloutCosts& data, double weight, Eigen::MatrixXd* d,
-                   Eigen::VectorXd* target) {
+DataRows ValueDataRows(const CollocationSet<n, m>& set, const ValueModel& model,
+                       const RolloutCosts& data, double weight) {
   const int count = static_cast<int>(data.costs.size());
   double mean_r2 = 0;
   for (int i = 0; i < set.num_points(); ++i) mean_r2 += set.state_cost(i) * set.state_cost(i);
   const double scale = weight * std::sqrt(mean_r2 / std::max(1, set.num_points())) /
                        std::sqrt(static_cast<double>(std::max(1, count)));
-  d->resize(count, model.num_hidden());
-  target->resize(count);
+  DataRows rows;
+  rows.d.resize(count, model.num_hidden());
+  rows.target.resize(count);
   Eigen::VectorXd phi(model.num_hidden());
   for (int k = 0; k < count; ++k) {
     const double* x = data.points.row(k).data();
     model.Features(x, phi.data());
     const Eigen::Map<const Eigen::Matrix<double, n, 1>> xv(x);
     const double row_scale = scale / data.costs[k];
-    d->row(k) = row_scale * phi.transpose();
-    (*target)[k] = row_scale * (data.costs[k] - xv.dot(model.quadratic() * xv));
+    rows.d.row(k) = row_scale * phi.transpose();
+    rows.target[k] = row_scale * (data.costs[k] - xv.dot(model.quadratic() * xv));
   }
+  return rows;
 }
 
 // How much the rms HJB residual on the domain's points may grow when the training region grows:
