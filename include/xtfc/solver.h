@@ -522,6 +522,7 @@ bool SolveOnPoints(const Problem& problem, const SolverOptions& given, const Poi
       summary->policy_iteration_rejected = true;
       break;
     }
+    VLOG(1) << "policy iteration step " << k + 1 << ": cost " << cost << " -> " << next;
     cost = next;
     ++summary->policy_iterations;
   }
