@@ -1303,10 +1303,12 @@ bool ParseProblemParameters(int num_states, int num_controls, const ParameterLoo
 // solve holds one (M + N) x N double matrix at a time (the warm start's and policy iteration's QR
 // workspace, then Ceres' Jacobian), M growing by the training region's share, plus the feature
 // slopes where they are cached (at most kSlopeCacheBytes) and a quarter for the rest (whitening,
-// per-thread rows, the collocation set's other data).
-bool CheckMemory(int num_points, int num_hidden, double point_share, std::string* error) {
+// per-thread rows, the collocation set's other data). The rollout fit's K data rows are in that
+// matrix too, and held twice more beside it (the fit's own rows, and Ceres' residual block's).
+bool CheckMemory(int num_points, int num_hidden, double point_share, int data_rows,
+                 std::string* error) {
   const double points = num_points * (1.0 + point_share);
-  const double rows = points + num_hidden;
+  const double rows = points + num_hidden + 3.0 * data_rows;
   const double slopes = 8.0 * points * num_hidden;
   const double bytes =
       1.25 * 8.0 * rows * num_hidden + (slopes <= kSlopeCacheBytes ? slopes : 0.0);
@@ -1314,8 +1316,9 @@ bool CheckMemory(int num_points, int num_hidden, double point_share, std::string
   if (memory > 0 && bytes > 0.8 * memory) {
     std::ostringstream out;
     out << std::setprecision(3) << "--num_points/--num_hidden: " << num_points << " x "
-        << num_hidden << " needs about " << bytes / 1e9 << " GB, more than this machine's "
-        << memory / 1e9 << " GB";
+        << num_hidden << " needs about " << bytes / 1e9 << " GB";
+    if (data_rows > 0) out << " with the rollout fit's " << data_rows << " data rows (--rollout_starts)";
+    out << ", more than this machine's " << memory / 1e9 << " GB";
     *error = out.str();
     return false;
   }
@@ -1461,7 +1464,8 @@ bool OptionsFromFlags(int num_states, SolverOptions* options, std::string* error
   }
   const double share =
       options->region.type == TrainingRegion::kTrajectories ? options->region.point_share : 0.0;
-  return CheckMemory(options->num_points, options->model.num_hidden, share, error);
+  const int data_rows = options->rollouts.starts * options->rollouts.per_trajectory;
+  return CheckMemory(options->num_points, options->model.num_hidden, share, data_rows, error);
 }
 
 

@@ -281,6 +281,10 @@ TEST_F(DriverTest, BadInputFailsCleanly) {
       {"--mc_trajectories=2147483647", "--mc_trajectories"},
       {"--num_hidden=1000000000", "--num_points/--num_hidden: 400 x 1000000000 needs about"},
       {"--num_points=2147483647", "--num_points/--num_hidden"},
+      // 4 GB without the rollout fit's data rows; they join the policy-iteration QR's matrix.
+      {"--num_hidden=20000 --rollout_starts=100000",
+       "--num_points/--num_hidden: 400 x 20000 needs about 724 GB with the rollout fit's 1200000 "
+       "data rows"},
       {"--ode_rel_tolerance=1e-300", "--ode_rel_tolerance: must be in [1e-15, 1]"},
       {"--domain_lower=-1,-1,", "--domain_lower: empty value"},
       {"stray", "unexpected argument 'stray'"},
