@@ -19,6 +19,7 @@
 
 #include <string>
 #include <utility>
+#include <vector>
 
 #include "Eigen/Core"
 #include "xtfc/control.h"
@@ -42,6 +43,12 @@ struct Chain {
   Eigen::Matrix<double, 1, 1> control_weight = Eigen::Matrix<double, 1, 1>::Identity();
   Box<kNumStates> domain;  // [-1, 1]^(2K)
   ControlLimits<1> control_limits;
+
+  // The solver settings xtfc_chain starts from (flag, value); the command line overrides them.
+  std::vector<std::pair<std::string, std::string>> DriverDefaults() const {
+    // The long chains' slowest modes need far more than the CLI's 10 s to come home.
+    return {{"horizon", "0"}};
+  }
 
   void DeclareParameters(ParameterList* p) {
     // The length is the type's: recorded so that a saved model finds its instantiation, and

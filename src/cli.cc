@@ -122,7 +122,9 @@ DEFINE_string(u_max, "", "Upper control limits, m values or one for all.");
 DEFINE_string(x0, "", "Closed-loop start, n comma-separated values (default: 0.9 times the "
                       "domain's upper corner).");
 DEFINE_int32(mc_trajectories, 20, "Monte Carlo closed-loop starts, uniform in the domain.");
-DEFINE_double(horizon, 10.0, "Simulated time [s].");
+DEFINE_double(horizon, 10.0,
+              "Simulated time [s]; 0: 20 time constants of the LQR closed loop (its slowest "
+              "mode), the rollouts' horizon.");
 DEFINE_double(output_step, 0.0, "Sampling step of trajectories.csv [s] (0: horizon / 200).");
 DEFINE_double(ode_abs_tolerance, 1e-6, "Dormand-Prince absolute error tolerance.");
 DEFINE_double(ode_rel_tolerance, 1e-6, "Dormand-Prince relative error tolerance.");
@@ -1469,9 +1471,23 @@ bool OptionsFromFlags(int num_states, SolverOptions* options, std::string* error
 }
 
 
-bool SimulationFromFlags(SimulationOptions* options, std::string* error) {
+bool SimulationFromFlags(SimulationOptions* options, std::string* error, const LqrResult* lqr) {
   options->horizon = FLAGS_horizon;
-  options->output_step = FLAGS_output_step > 0 ? FLAGS_output_step : FLAGS_horizon / 200;
+  if (!(FLAGS_horizon >= 0 && std::isfinite(FLAGS_horizon))) {
+    std::ostringstream out;
+    out << "--horizon: must be positive, or 0 for 20 LQR time constants, got " << FLAGS_horizon;
+    *error = out.str();
+    return false;
+  }
+  if (FLAGS_horizon == 0) {
+    if (lqr == nullptr || !lqr->success || !(lqr->slowest_rate > 0)) {
+      *error = "--horizon: 0 needs a stabilising LQR solution" +
+               (lqr != nullptr && !lqr->message.empty() ? ": " + lqr->message : std::string());
+      return false;
+    }
+    options->horizon = AutomaticHorizon(*lqr);
+  }
+  options->output_step = FLAGS_output_step > 0 ? FLAGS_output_step : options->horizon / 200;
   options->abs_tolerance = FLAGS_ode_abs_tolerance;
   options->rel_tolerance = FLAGS_ode_rel_tolerance;
   options->convergence_tolerance = FLAGS_convergence_tolerance;
@@ -1721,6 +1737,13 @@ int Report(const RunRecord& r) {
         << "  median |J - V|/V   " << c.median_cost_gap << "\n"
         << "  mean J / J_lqr     " << c.mean_cost_ratio_vs_lqr << " (worse than LQR from "
         << c.worse_than_lqr << ")\n";
+    // Costs count x(T)^T P x(T) for what is left, so the gaps hold; "converged 0%" would not.
+    if (c.converged_fraction == 0 && c.lqr_converged_fraction == 0 && s.lqr.success &&
+        s.lqr.slowest_rate > 0) {
+      out << "  note               neither closed loop came home within the horizon: 20 LQR "
+             "time constants are "
+          << AutomaticHorizon(s.lqr) << " s (--horizon=0)\n";
+    }
   }
   if (o.region.type == TrainingRegion::kTrajectories) {
     out << "training region      " << s.region_rounds << " solve(s), box [";

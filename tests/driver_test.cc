@@ -265,7 +265,7 @@ TEST_F(DriverTest, BadInputFailsCleanly) {
       {"--control_limit=tanh", "--control_limit"},
       {"--x0=1", "--x0"},
       {"--mc_trajectories=-1", "--mc_trajectories"},
-      {"--horizon=0", "--horizon"},
+      {"--horizon=-1", "--horizon"},
       {"--ode_abs_tolerance=-1", "--ode_abs_tolerance"},
       {"--save_model=/no/such/dir/m.json", "--save_model"},
       {"--training_region=box", "--training_region"},
@@ -596,6 +596,30 @@ TEST_F(DriverTest, ExactSixStatesQuadratic) {
 
 // The chain's length is a flag: each length runs its own instantiation, a saved model brings its
 // own back, and a length not built is refused before any work.
+// --horizon=0 runs the closed loop over 20 time constants of the LQR closed loop: the double
+// integrator's poles have real part -sqrt(3)/2, so 40/sqrt(3) s. Too short a horizon, where
+// neither loop comes home, says so and names that horizon; the chain's driver defaults to it.
+TEST_F(DriverTest, AutomaticHorizonFollowsTheLqr) {
+  const double expected = 40 / std::sqrt(3.0);
+  Result r = Run(XTFC_DOUBLE_INTEGRATOR, "--horizon=0 --mc_trajectories=4 --output_dir=" +
+                                             (dir_ / "auto").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(Slurp(dir_ / "auto" / "summary.json"));
+  EXPECT_EQ(j["settings"]["horizon"].get<double>(), 0.0);  // the flag; the horizon run:
+  EXPECT_NEAR(j["closed_loop"]["horizon"].get<double>(), expected, 1e-9 * expected);
+  EXPECT_EQ(j["closed_loop"]["converged_fraction"].get<double>(), 1.0) << j["closed_loop"];
+  r = Run(XTFC_DOUBLE_INTEGRATOR, "--horizon=0.5 --mc_trajectories=4");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("neither closed loop came home within the horizon: 20 LQR time "
+                       "constants are 23.1 s (--horizon=0)"),
+            std::string::npos)
+      << r.out;
+  r = Run(XTFC_CHAIN, "--oscillators=2 --mc_trajectories=2");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(r.out.find("neither closed loop"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("over 10 s"), std::string::npos) << r.out;
+}
+
 TEST_F(DriverTest, ChainLengthIsAFlag) {
   for (const char* args : {"--oscillators=7", "--oscillators=1", "--oscillators=3x",
                            "--oscillators=", "--hardening=-1", "--dissipation=0",

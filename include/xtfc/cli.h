@@ -334,7 +334,11 @@ std::string FlagOnCommandLine(int argc, char** argv, const std::string& name);
 // Flags to options for a problem of num_states states (sizes and scale left at 0 resolved by
 // SolverOptions::ForDimension); false with "--flag: reason".
 bool OptionsFromFlags(int num_states, SolverOptions* options, std::string* error);
-bool SimulationFromFlags(SimulationOptions* options, std::string* error);
+bool SimulationFromFlags(SimulationOptions* options, std::string* error,
+                         const LqrResult* lqr = nullptr);
+// --horizon=0's horizon: 20 time constants of the LQR closed loop's slowest mode, as the
+// rollouts use (a limited closed loop's saturated arcs take longer than the linear decay).
+inline double AutomaticHorizon(const LqrResult& lqr) { return 20.0 / lqr.slowest_rate; }
 // --verify_* flags; starts gets --verify_starts points spread over the domain (corners first),
 // none when it is 0.
 bool VerificationFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
@@ -368,7 +372,10 @@ int Run(const std::string& name, const Problem& problem) {
   std::string error;
   if (!ValidateProblem(problem, &error)) return Fail(error);
   if (!OptionsFromFlags(Problem::kNumStates, &record.options, &error)) return Fail(error);
-  if (!SimulationFromFlags(&record.simulation, &error)) return Fail(error);
+  // The one LQR of the run serves --horizon=0, the solvability check, the solve and (through the
+  // summary) the assessment.
+  const LqrResult lqr = SolveLqr(problem);
+  if (!SimulationFromFlags(&record.simulation, &error, &lqr)) return Fail(error);
   if (!StartsFromFlags(record.domain_lower, record.domain_upper, &record.starts, &error)) {
     return Fail(error);
   }
@@ -376,9 +383,7 @@ int Run(const std::string& name, const Problem& problem) {
                              &record.verify_starts, &error)) {
     return Fail(error);
   }
-  // What Solve would refuse is bad input: refused here, before any work and any output. The one
-  // LQR of the run serves the check, the solve and (through the summary) the assessment.
-  const LqrResult lqr = SolveLqr(problem);
+  // What Solve would refuse is bad input: refused here, before any work and any output.
   if (!CheckSolvable(problem, record.options, &error, &lqr)) {
     return Fail(OptionMessageAsFlag(error));
   }
