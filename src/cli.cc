@@ -1306,7 +1306,8 @@ bool ParseProblemParameters(int num_states, int num_controls, const ParameterLoo
 // workspace, then Ceres' Jacobian), M growing by the training region's share, plus the feature
 // slopes where they are cached (at most kSlopeCacheBytes) and a quarter for the rest (whitening,
 // per-thread rows, the collocation set's other data). The rollout fit's K data rows are in that
-// matrix too, and held twice more beside it (the fit's own rows, and Ceres' residual block's).
+// matrix too, and held twice more beside it (the fit's own rows beside the QR's; the residual
+// block's and its whitened copy beside Ceres').
 bool CheckMemory(int num_points, int num_hidden, double point_share, int data_rows,
                  std::string* error) {
   const double points = num_points * (1.0 + point_share);

@@ -545,8 +545,10 @@ bool SolveOnPoints(const Problem& problem, const SolverOptions& given, const Poi
                           *model, &whitening, &summary->message, &workspace, &data_rows)) {
       return false;
     }
-    // Ceres allocates its own Jacobian; the QR buffer is no longer needed.
+    // Ceres allocates its own Jacobian; the QR buffer is no longer needed, nor these data rows
+    // (Refine builds the block Ceres owns).
     workspace = Eigen::MatrixXd();
+    data_rows = internal::DataRows();
     summary->refined = true;
     if (!Refine(set, law, options, model, summary, &whitening, data)) return false;
     // With data the refinement's cost has more terms than the HJB cost of Step 1b.
