@@ -594,8 +594,6 @@ TEST_F(DriverTest, ExactSixStatesQuadratic) {
   EXPECT_LE(j["validation"]["max_abs_control_error"].get<double>(), 1e-9);
 }
 
-// The chain's length is a flag: each length runs its own instantiation, a saved model brings its
-// own back, and a length not built is refused before any work.
 // --horizon=0 runs the closed loop over 20 time constants of the LQR closed loop: the double
 // integrator's poles have real part -sqrt(3)/2, so 40/sqrt(3) s. Too short a horizon, where
 // neither loop comes home, says so and names that horizon; the chain's driver defaults to it.
@@ -620,6 +618,8 @@ TEST_F(DriverTest, AutomaticHorizonFollowsTheLqr) {
   EXPECT_EQ(r.out.find("over 10 s"), std::string::npos) << r.out;
 }
 
+// The chain's length is a flag: each length runs its own instantiation, a saved model brings its
+// own back, and a length not built is refused before any work.
 TEST_F(DriverTest, ChainLengthIsAFlag) {
   for (const char* args : {"--oscillators=7", "--oscillators=1", "--oscillators=3x",
                            "--oscillators=", "--hardening=-1", "--dissipation=0",
