@@ -330,17 +330,13 @@ bool ComputeWhitening(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
 // Step 2 on a collocation set, from the model's current beta. With options.whiten Ceres works on
 // whitened coordinates (whitening.h): from *whitening if it is given and valid, else from one QR
 // at the current beta.
-// data, if given, adds its value residuals (rollout_costs.h) with options.rollouts.weight.
+// data_rows (ValueDataRows, possibly none) join the HJB residuals; Ceres' block takes them over.
 template <int n, int m>
 bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
             const SolverOptions& options, ValueModel* model, SolverSummary* summary,
-            const Whitening* whitening = nullptr, const RolloutCosts* data = nullptr) {
+            const Whitening* whitening, internal::DataRows data_rows) {
   const int num_hidden = model->num_hidden();
   const bool whiten = options.whiten;
-  internal::DataRows data_rows;
-  if (data != nullptr && data->costs.size() > 0) {
-    data_rows = internal::ValueDataRows(set, *model, *data, options.rollouts.weight);
-  }
   std::unique_ptr<WhitenedHjb<n, m>> whitened;
   if (whiten) {
     Whitening factors;
@@ -430,6 +426,18 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
   summary->final_cost = summary->ceres.final_cost;
   summary->iterations = std::max(0, static_cast<int>(summary->ceres.iterations.size()) - 1);
   return true;
+}
+
+// data, if given, adds its value residuals (rollout_costs.h) with options.rollouts.weight.
+template <int n, int m>
+bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
+            const SolverOptions& options, ValueModel* model, SolverSummary* summary,
+            const Whitening* whitening = nullptr, const RolloutCosts* data = nullptr) {
+  internal::DataRows data_rows;
+  if (data != nullptr && data->costs.size() > 0) {
+    data_rows = internal::ValueDataRows(set, *model, *data, options.rollouts.weight);
+  }
+  return Refine(set, law, options, model, summary, whitening, std::move(data_rows));
 }
 
 // Algorithm 1 on given collocation points: draws the model with its inputs scaled to the box
@@ -545,12 +553,10 @@ bool SolveOnPoints(const Problem& problem, const SolverOptions& given, const Poi
                           *model, &whitening, &summary->message, &workspace, &data_rows)) {
       return false;
     }
-    // Ceres allocates its own Jacobian; the QR buffer is no longer needed, nor these data rows
-    // (Refine builds the block Ceres owns).
+    // Ceres allocates its own Jacobian; the QR buffer is no longer needed.
     workspace = Eigen::MatrixXd();
-    data_rows = internal::DataRows();
     summary->refined = true;
-    if (!Refine(set, law, options, model, summary, &whitening, data)) return false;
+    if (!Refine(set, law, options, model, summary, &whitening, std::move(data_rows))) return false;
     // With data the refinement's cost has more terms than the HJB cost of Step 1b.
     if (with_data) summary->initial_cost = summary->ceres.initial_cost;
     summary->refine_seconds = refine.Seconds();
