@@ -56,6 +56,7 @@ struct Pendulum {
 
   // The solver settings xtfc_pendulum starts from (flag, value); the command line overrides them.
   std::vector<std::pair<std::string, std::string>> DriverDefaults() const {
+    const bool clip = control_limits.type == ControlLimitType::kClip;
     return {
         // The paper's figure: the value contour with Monte Carlo phase trajectories.
         {"mc_trajectories", "200"},
@@ -65,7 +66,12 @@ struct Pendulum {
         {"control_limit", "tanh"},
         {"num_hidden", "300"},
         {"num_points", "3000"},
-        {"weight_scale", "1"},
+        // Under the clip V is only once differentiable where the bound becomes active. Features
+        // twice as steep fit that bend better, and the HJB residual that remains there is worth
+        // less against the rollout values: with both, the verified V error over eight seeds was
+        // 2-3x smaller at the median and the worst start (README).
+        {"weight_scale", clip ? "2" : "1"},
+        {"rollout_weight", clip ? "1000" : "100"},
         {"bias_scale", "1"},
         // Undamped policy-iteration steps from the LQR start land far from the answer here
         // (most of the domain saturates, so the LQR value is a poor start); LM is safer.
@@ -73,8 +79,7 @@ struct Pendulum {
         // Under either limit the fit cannot reach zero and, unbounded, its weights grow until
         // they cancel; lambda bounds them. Under the clip the kinks leave a larger residual, and
         // the firmer bound gave the better verified V and closed loop (README).
-        {"regularization",
-         control_limits.type == ControlLimitType::kClip ? "1e-24" : "1e-28"},
+        {"regularization", clip ? "1e-24" : "1e-28"},
     };
   }
 

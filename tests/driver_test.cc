@@ -961,9 +961,10 @@ TEST_F(DriverTest, HonestVerdicts) {
 // At the driver's seeds the clipped pendulum's grown region improves the boundary's closed loop
 // but wrecks the fit on the domain: rejected, and the summary says why.
 TEST_F(DriverTest, PendulumClippedRegionRejected) {
-  // The fit the rule was measured on: unbounded weights, no rollout fit, the earlier size.
+  // The fit the rule was measured on: unbounded weights, no rollout fit, the earlier size and
+  // scale.
   const Result r = Run(XTFC_PENDULUM, "--control_limit=clip --regularization=0 --rollout_starts=0 "
-                                      "--num_hidden=200 --num_points=2000 "
+                                      "--num_hidden=200 --num_points=2000 --weight_scale=1 "
                                       "--mc_trajectories=0 --output_dir=" + dir_.string());
   EXPECT_EQ(r.code, 5) << r.err;  // its closed loop from --x0 is poor, region or not
   const nlohmann::json region = Summary(dir_)["training_region"];
@@ -974,17 +975,20 @@ TEST_F(DriverTest, PendulumClippedRegionRejected) {
 }
 
 // A driver's defaults live with its problem (Pendulum::DriverDefaults) and may follow its
-// parameters: lambda follows the limit, unless the command line gives it. The saved model
-// records the problem typed, through its declaration.
+// parameters: lambda, the weight scale and the rollout weight follow the limit, unless the command
+// line gives them. The saved model records the problem typed, through its declaration.
 TEST_F(DriverTest, DriverDefaultsFollowTheProblem) {
   const std::string small = " --num_hidden=20 --num_points=200 --rollout_starts=0 "
                             "--training_region=domain --mc_trajectories=0 --max_num_iterations=2";
   const struct {
     std::string args;
     double lambda;
-  } cases[] = {{"--control_limit=clip", 1e-24},
-               {"", 1e-28},
-               {"--control_limit=clip --regularization=0", 0.0}};
+    double weight_scale;
+    double rollout_weight;
+  } cases[] = {{"--control_limit=clip", 1e-24, 2.0, 1000.0},
+               {"", 1e-28, 1.0, 100.0},
+               {"--control_limit=clip --regularization=0 --weight_scale=0.5 --rollout_weight=10",
+                0.0, 0.5, 10.0}};
   int i = 0;
   for (const auto& c : cases) {
     const fs::path out = dir_ / std::to_string(i++);
@@ -994,6 +998,8 @@ TEST_F(DriverTest, DriverDefaultsFollowTheProblem) {
     ASSERT_TRUE(fs::exists(out / "summary.json")) << c.args << ": " << r.err;
     const nlohmann::json j = Summary(out);
     EXPECT_EQ(j["settings"]["regularization"].get<double>(), c.lambda) << c.args;
+    EXPECT_EQ(j["settings"]["weight_scale"].get<double>(), c.weight_scale) << c.args;
+    EXPECT_EQ(j["settings"]["rollout_weight"].get<double>(), c.rollout_weight) << c.args;
     EXPECT_EQ(j["settings"]["num_hidden"], 20);
     const nlohmann::json saved = nlohmann::json::parse(Slurp(out / "m.json"));
     EXPECT_EQ(saved["problem_parameters"]["mass"], "1");
