@@ -61,18 +61,17 @@ struct Pendulum {
         // The paper's figure: the value contour with Monte Carlo phase trajectories.
         {"mc_trajectories", "200"},
         // The smooth tanh limit: with the clipped one the Hamiltonian has kinks that random
-        // smooth features fit badly. The sizes and scales came out best in a sweep against the
-        // verifier (README, "Accuracy where no closed form exists").
+        // smooth features fit slowly, and the HJB residual stays above 1% of the running cost.
+        // The sizes and scales came out best against the verifier over eight seeds, under
+        // either limit (README, "Accuracy where no closed form exists").
         {"control_limit", "tanh"},
         {"num_hidden", "300"},
         {"num_points", "3000"},
-        // Under the clip V is only once differentiable where the bound becomes active. Features
-        // twice as steep fit that bend better, and the HJB residual that remains there is worth
-        // less against the rollout values: with both, the verified V error over eight seeds was
-        // 2-3x smaller at the median and the worst start (README).
-        {"weight_scale", clip ? "2" : "1"},
-        {"rollout_weight", clip ? "1000" : "100"},
+        {"weight_scale", "2"},
         {"bias_scale", "1"},
+        // Under the clip the residual that remains where a bound becomes active is worth less
+        // against the rollout values.
+        {"rollout_weight", clip ? "1000" : "100"},
         // Undamped policy-iteration steps from the LQR start land far from the answer here
         // (most of the domain saturates, so the LQR value is a poor start); LM is safer.
         {"policy_iterations", "0"},

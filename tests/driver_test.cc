@@ -975,8 +975,8 @@ TEST_F(DriverTest, PendulumClippedRegionRejected) {
 }
 
 // A driver's defaults live with its problem (Pendulum::DriverDefaults) and may follow its
-// parameters: lambda, the weight scale and the rollout weight follow the limit, unless the command
-// line gives them. The saved model records the problem typed, through its declaration.
+// parameters: lambda and the rollout weight follow the limit, unless the command line gives them.
+// The saved model records the problem typed, through its declaration.
 TEST_F(DriverTest, DriverDefaultsFollowTheProblem) {
   const std::string small = " --num_hidden=20 --num_points=200 --rollout_starts=0 "
                             "--training_region=domain --mc_trajectories=0 --max_num_iterations=2";
@@ -986,7 +986,7 @@ TEST_F(DriverTest, DriverDefaultsFollowTheProblem) {
     double weight_scale;
     double rollout_weight;
   } cases[] = {{"--control_limit=clip", 1e-24, 2.0, 1000.0},
-               {"", 1e-28, 1.0, 100.0},
+               {"", 1e-28, 2.0, 100.0},
                {"--control_limit=clip --regularization=0 --weight_scale=0.5 --rollout_weight=10",
                 0.0, 0.5, 10.0}};
   int i = 0;

@@ -114,6 +114,35 @@ TEST(TrainingRegion, KeptWhereItLosesFewerRuns) {
   EXPECT_GT(grown.training_upper[1], problem.domain.upper[1]);
 }
 
+// The pendulum under its tanh limit at the driver's settings, at the feature draw of its --seed=8:
+// growing the region takes the boundary's worst closed-loop gap from 2.3e-2 to 3e-5, while the
+// median, at the closed-loop integration's accuracy, moves from 4.7e-6 to 8.3e-6. Below a tenth
+// of the rollout tolerance the median agrees either way, so the round is kept; asked for exact
+// agreement (a tolerance of 0) the median's drift rejects it.
+TEST(TrainingRegion, KeptWhereTheWorstStartImprovesAndTheMedianAgreesAlready) {
+  Pendulum problem;
+  problem.control_limits.type = ControlLimitType::kTanh;
+  SolverOptions options;
+  options.rollouts.starts = 0;
+  options.model.num_hidden = 300;
+  options.num_points = 3000;
+  options.model.weight_scale = 2;
+  options.model.bias_scale = 1;
+  options.policy_iterations = 0;
+  options.regularization = 1e-28;
+  options.model.seed = DeriveSeed(8, 0);
+  options.sampling_seed = DeriveSeed(8, 1);
+  ValueModel model;
+  SolverSummary kept, strict;
+  ASSERT_TRUE(Solve(problem, options, &model, &kept)) << kept.message;
+  EXPECT_EQ(kept.region_rounds, 2) << kept.region_note;
+  EXPECT_GT(kept.training_upper[1], problem.domain.upper[1]);
+  options.rollouts.tolerance = 0;
+  ASSERT_TRUE(Solve(problem, options, &model, &strict)) << strict.message;
+  EXPECT_EQ(strict.region_rounds, 1);
+  EXPECT_NE(strict.region_note.find("agreed less"), std::string::npos) << strict.region_note;
+}
+
 TEST(TrainingRegion, OptionsValidation) {
   std::string error;
   TrainingRegionOptions o;

@@ -691,11 +691,16 @@ bool Solve(const Problem& problem, const SolverOptions& given, ValueModel* model
       // better from the domain's boundary: fewer runs lost, or as many and a closer agreement
       // at the median and at the worst start. A region larger than the model can fit can
       // improve the boundary's closed loop while V inside the domain, which is what the user
-      // asked for, gets far worse. A lost run outweighs any gap: its controller fails.
+      // asked for, gets far worse. A lost run outweighs any gap: its controller fails. A median
+      // below a tenth of --rollout_tolerance agrees already (the rollout fit's own rule), so
+      // there its drift, at the closed-loop integration's accuracy, does not outweigh the worst
+      // start.
       const int lost_before = tube.diverged + tube.unsettled;
       const int lost_after = after.diverged + after.unsettled;
+      const bool median_held = after.median_gap <= tube.median_gap ||
+                               after.median_gap <= 0.1 * options.rollouts.tolerance;
       const bool closer = lost_after < lost_before ||
-                          (lost_after == lost_before && after.median_gap <= tube.median_gap &&
+                          (lost_after == lost_before && median_held &&
                            after.max_gap < tube.max_gap);
       if (!(closer && grown_rms <= internal::kRegionResidualGrowth * domain_rms)) {
         restore(previous, previous_summary);
