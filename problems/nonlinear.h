@@ -10,6 +10,10 @@
 #ifndef XTFC_PROBLEMS_NONLINEAR_H_
 #define XTFC_PROBLEMS_NONLINEAR_H_
 
+#include <string>
+#include <utility>
+#include <vector>
+
 #include "Eigen/Core"
 #include "xtfc/control.h"
 #include "xtfc/problem.h"
@@ -23,6 +27,18 @@ struct Nonlinear {
   Eigen::Matrix<double, 1, 1> control_weight = Eigen::Matrix<double, 1, 1>::Identity();
   Box<2> domain;
   ControlLimits<1> control_limits;
+
+  // The solver settings xtfc_nonlinear starts from (flag, value); the command line overrides
+  // them.
+  std::vector<std::pair<std::string, std::string>> DriverDefaults() const {
+    return {
+        // Under a limit V is not quadratic: scale 1, twice the two-state default, took the
+        // verified V error 2-3x lower over eight seeds (README, "Accuracy where no closed form
+        // exists"). Without one V* is the LQR value, which the Hessian constraint holds with
+        // beta = 0 at any scale.
+        {"weight_scale", "1"},
+    };
+  }
 
   template <typename T>
   void Drift(const T* x, T* a) const {

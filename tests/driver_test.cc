@@ -674,6 +674,7 @@ TEST_F(DriverTest, NonlinearWithControlLimit) {
   EXPECT_EQ(j["closed_loop"]["converged_fraction"].get<double>(), 1.0);
   EXPECT_LE(j["closed_loop"]["max_control_violation"].get<double>(), 0.0);
   EXPECT_EQ(j["settings"]["control_limit"], "");
+  EXPECT_EQ(j["settings"]["weight_scale"].get<double>(), 1.0);  // the driver's, not the n-state 0.5
 }
 
 // A saved model evaluated by xtfc_eval reproduces the driver's V (value_grid.csv, 17 digits) and
