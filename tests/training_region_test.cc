@@ -122,13 +122,10 @@ TEST(TrainingRegion, KeptWhereItLosesFewerRuns) {
 TEST(TrainingRegion, KeptWhereTheWorstStartImprovesAndTheMedianAgreesAlready) {
   Pendulum problem;
   problem.control_limits.type = ControlLimitType::kTanh;
-  SolverOptions options;
-  options.rollouts.starts = 0;
+  SolverOptions options = PendulumDriverOptions();  // then at the driver's size, scale and lambda
   options.model.num_hidden = 300;
   options.num_points = 3000;
   options.model.weight_scale = 2;
-  options.model.bias_scale = 1;
-  options.policy_iterations = 0;
   options.regularization = 1e-28;
   options.model.seed = DeriveSeed(8, 0);
   options.sampling_seed = DeriveSeed(8, 1);
