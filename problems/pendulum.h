@@ -62,8 +62,8 @@ struct Pendulum {
         {"mc_trajectories", "200"},
         // The smooth tanh limit: with the clipped one the Hamiltonian has kinks that random
         // smooth features fit slowly, and the HJB residual stays above 1% of the running cost.
-        // The sizes and scales came out best against the verifier over eight seeds, under
-        // either limit (README, "Accuracy where no closed form exists").
+        // The sizes came out best in a sweep against the verifier, and the scale over eight
+        // seeds under either limit (README, "Accuracy where no closed form exists").
         {"control_limit", "tanh"},
         {"num_hidden", "300"},
         {"num_points", "3000"},

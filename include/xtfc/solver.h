@@ -689,7 +689,7 @@ bool Solve(const Problem& problem, const SolverOptions& given, ValueModel* model
               << " -> " << grown_rms;
       // Kept only if the fit on the domain itself held, and V and its own closed loop agree
       // better from the domain's boundary: fewer runs lost, or as many and a closer agreement
-      // at the median and at the worst start. A region larger than the model can fit can
+      // at the worst start, no worse at the median. A region larger than the model can fit can
       // improve the boundary's closed loop while V inside the domain, which is what the user
       // asked for, gets far worse. A lost run outweighs any gap: its controller fails. A median
       // below a tenth of --rollout_tolerance agrees already (the rollout fit's own rule), so
