@@ -1320,7 +1320,9 @@ bool CheckMemory(int num_points, int num_hidden, double point_share, int data_ro
     std::ostringstream out;
     out << std::setprecision(3) << "--num_points/--num_hidden: " << num_points << " x "
         << num_hidden << " needs about " << bytes / 1e9 << " GB";
-    if (data_rows > 0) out << " with the rollout fit's " << data_rows << " data rows (--rollout_starts)";
+    if (data_rows > 0) {
+      out << " with the rollout fit's " << data_rows << " data rows (--rollout_starts)";
+    }
     out << ", more than this machine's " << memory / 1e9 << " GB";
     *error = out.str();
     return false;
@@ -1486,7 +1488,7 @@ bool SimulationFromFlags(SimulationOptions* options, std::string* error, const L
                (lqr != nullptr && !lqr->message.empty() ? ": " + lqr->message : std::string());
       return false;
     }
-    options->horizon = AutomaticHorizon(*lqr);
+    options->horizon = RolloutHorizon(*lqr);
   }
   options->output_step = FLAGS_output_step > 0 ? FLAGS_output_step : options->horizon / 200;
   options->abs_tolerance = FLAGS_ode_abs_tolerance;
@@ -1743,7 +1745,7 @@ int Report(const RunRecord& r) {
         s.lqr.slowest_rate > 0) {
       out << "  note               neither closed loop came home within the horizon: 20 LQR "
              "time constants are "
-          << AutomaticHorizon(s.lqr) << " s (--horizon=0)\n";
+          << RolloutHorizon(s.lqr) << " s (--horizon=0)\n";
     }
   }
   if (o.region.type == TrainingRegion::kTrajectories) {

@@ -334,11 +334,9 @@ std::string FlagOnCommandLine(int argc, char** argv, const std::string& name);
 // Flags to options for a problem of num_states states (sizes and scale left at 0 resolved by
 // SolverOptions::ForDimension); false with "--flag: reason".
 bool OptionsFromFlags(int num_states, SolverOptions* options, std::string* error);
+// --horizon=0 takes the rollouts' horizon from lqr (RolloutHorizon).
 bool SimulationFromFlags(SimulationOptions* options, std::string* error,
                          const LqrResult* lqr = nullptr);
-// --horizon=0's horizon: 20 time constants of the LQR closed loop's slowest mode, as the
-// rollouts use (a limited closed loop's saturated arcs take longer than the linear decay).
-inline double AutomaticHorizon(const LqrResult& lqr) { return 20.0 / lqr.slowest_rate; }
 // --verify_* flags; starts gets --verify_starts points spread over the domain (corners first),
 // none when it is 0.
 bool VerificationFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,

@@ -122,6 +122,10 @@ RolloutRun Rollout(const Problem& problem, const Control& control, const ValueMo
 
 }  // namespace internal
 
+// The rollouts' horizon: 20 time constants of the LQR closed loop's slowest mode (a limited
+// closed loop's saturated arcs take longer than the linear decay). lqr must be a success.
+inline double RolloutHorizon(const LqrResult& lqr) { return 20.0 / lqr.slowest_rate; }
+
 // Simulates the model's closed loop from options.starts points spread over [lower, upper] and
 // returns the states along each settled run with their realised cost-to-go, plus the LQR
 // value x(T)^T P x(T) of what is left at the end. A run counts as unsettled when x(T)^T P x(T)
@@ -138,8 +142,7 @@ RolloutCosts SampleRolloutCosts(const Problem& problem, const ValueModel& model,
   LqrResult solved;
   const LqrResult& lqr = internal::GivenOrSolvedLqr(problem, given_lqr, &solved);
   if (!lqr.success || options.starts < 1) return data;
-  // 20 time constants of the LQR closed loop: saturated arcs take longer than the linear decay.
-  const double horizon = 20.0 / lqr.slowest_rate;
+  const double horizon = RolloutHorizon(lqr);
   const std::vector<double> mesh = internal::GeometricMesh(horizon, options.intervals, 10);
   const PointMatrix starts = SpreadPoints(lower, upper, options.starts, seed);
   const Policy<Problem> policy(problem, model);
