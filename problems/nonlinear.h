@@ -32,10 +32,10 @@ struct Nonlinear {
   // them.
   std::vector<std::pair<std::string, std::string>> DriverDefaults() const {
     return {
-        // Under a limit V is not quadratic: scale 1, twice the two-state default, took the
-        // verified V error 2-3x lower over eight seeds (README, "Accuracy where no closed form
-        // exists"). Without one V* is the LQR value, which the Hessian constraint holds with
-        // beta = 0 at any scale.
+        // Under a limit V is not quadratic, and features twice as steep as the two-state
+        // default fit it closer to the verifier's optimum (README, "Accuracy where no closed
+        // form exists"). Without one V* is the LQR value, which the Hessian constraint holds
+        // with beta = 0 at any scale.
         {"weight_scale", "1"},
     };
   }
