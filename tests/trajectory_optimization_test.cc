@@ -95,6 +95,30 @@ TEST(OptimizeTrajectory, SameOptimumFromAnotherGuess) {
   EXPECT_NEAR(a.cost, b.cost, 1e-6 * a.cost);
 }
 
+// A guess from another start (a neighbour's optimum, as in continuation along a line) warm-starts
+// the solve but does not move its start: node 0 is x0 and J_opt is x0's.
+TEST(OptimizeTrajectory, GuessFromAnotherStartKeepsTheStart) {
+  Pendulum problem;
+  problem.control_limits.type = ControlLimitType::kTanh;
+  const double x0[2] = {-1.2, 1.5};
+  const double neighbour[2] = {-0.6, 0.5};
+  const TrajectoryOptimizerOptions options;
+  const TrajectoryOptimum a = OptimizeTrajectory(problem, x0, options);
+  const TrajectoryOptimum other = OptimizeTrajectory(problem, neighbour, options);
+  ASSERT_TRUE(a.success) << a.message;
+  ASSERT_TRUE(other.success) << other.message;
+  ASSERT_GT(std::abs(a.cost - other.cost), 0.1 * a.cost);
+  TrajectoryGuess guess;
+  guess.t = other.t;
+  guess.x = other.x;
+  guess.u = other.u;
+  const TrajectoryOptimum b = OptimizeTrajectory(problem, x0, options, &guess);
+  ASSERT_TRUE(b.success) << b.message;
+  EXPECT_EQ(b.x[0], x0[0]);
+  EXPECT_EQ(b.x[1], x0[1]);
+  EXPECT_NEAR(a.cost, b.cost, 1e-6 * a.cost);
+}
+
 // The square root of the tanh limit's cost: squares to ControlLaw::Cost at u = ubar tanh(q),
 // and is smooth through 0 (the series branch) and far into saturation.
 TEST(TanhCostRoot, SquaresToTheTanhLimitCost) {

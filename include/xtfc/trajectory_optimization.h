@@ -822,6 +822,8 @@ TrajectoryOptimum OptimizeTrajectory(const Problem& problem, const double* x0,
     while (last + 1 < static_cast<int>(t.size()) && t[last + 1] <= guess->t.back()) ++last;
     std::copy(gx.begin(), gx.begin() + (last + 1) * n, x->begin());
     std::copy(gu.begin(), gu.begin() + (last + 1) * m, u->begin());
+    // Node 0 is held constant in the solve: it must be x0, whatever start the guess came from.
+    std::copy(x0, x0 + n, x->begin());
     if (last + 1 < static_cast<int>(t.size())) {
       std::vector<double> tail_t(t.begin() + last, t.end());
       std::vector<double> tail_x, tail_u;
