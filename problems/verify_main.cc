@@ -59,10 +59,11 @@ int VerifyModel(const Problem& problem, const SavedModel& saved) {
   if (!(std::isfinite(FLAGS_cost_gap_tolerance) && FLAGS_cost_gap_tolerance > 0)) {
     return Fail("--cost_gap_tolerance: must be positive and finite");
   }
+  if (!BasisFitFromFlags(true, starts.rows(), &error)) return Fail(error);
   if (!PrepareOutputs(&error)) return Fail(error);
 
   const VerificationReport report = Verify(problem, saved.model, starts, options);
-  return ReportVerification("xtfc_verify " + saved.problem, report, options, n);
+  return ReportVerification("xtfc_verify " + saved.problem, report, options, n, &saved.model);
 }
 
 int ToolMain() {

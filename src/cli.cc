@@ -166,6 +166,11 @@ DEFINE_int32(verify_threads, 2, "Threads for --verify_starts (results do not dep
 DEFINE_double(verify_tolerance, xtfc::TrajectoryOptimizerOptions().tolerance,
               "Relative change of the optimal cost at which the verifier's mesh refinement and "
               "horizon doubling stop.");
+DEFINE_bool(basis_fit, false,
+            "With --model and verification: refit the saved model's own features to J_opt at the "
+            "verified starts, every fourth held out, and print the held-out error beside the "
+            "model's: whether the basis or the training limits V (verification.h, "
+            "FitBasisToOptimum).");
 // Verdicts.
 DEFINE_double(fit_tolerance, 1e-2, "Loose fit (exit 4) above this rms HJB residual relative to "
                                    "the rms running cost on the validation points.");
@@ -949,17 +954,62 @@ bool ParametersFromFlags(const ParameterList& parameters, std::string* error) {
   return true;
 }
 
+bool BasisFitFromFlags(bool saved_model, int64_t starts, std::string* error) {
+  if (!FLAGS_basis_fit) return true;
+  if (!saved_model) {
+    *error = "--basis_fit: refits a saved model's features; give it with --model";
+    return false;
+  }
+  const int needed = 2 * BasisFitOptions().holdout_every;
+  if (starts < needed) {
+    *error = "--basis_fit: needs at least " + std::to_string(needed) + " starts, got " +
+             std::to_string(starts);
+    return false;
+  }
+  return true;
+}
+
 int ReportVerification(const std::string& title, const VerificationReport& report,
-                       const VerificationOptions& options, int num_states) {
+                       const VerificationOptions& options, int num_states,
+                       const ValueModel* model) {
   const VerificationSummary& f = report.summary;
   std::string error;
   std::cout << std::setprecision(3) << title << ": " << f.starts
             << " starts, " << f.seconds << " s\n"
             << VerificationStatistics(f);
+  nlohmann::json json = VerificationJson(report, options);
+  if (FLAGS_basis_fit && model != nullptr) {
+    BasisFitOptions fit_options;
+    fit_options.seed = DeriveSeed(FLAGS_seed, 9);
+    const BasisFitReport fit = FitBasisToOptimum(*model, report, fit_options);
+    if (fit.success) {
+      std::cout << "basis fit            the model's features refitted to J_opt at " << fit.fitted
+                << " starts, " << fit.held_out << " held out (damping " << fit.damping
+                << ", by leave-one-out)\n"
+                << "  refit, fitted      median " << fit.fitted_median << ", max "
+                << fit.fitted_max << "\n"
+                << "  refit, held out    median " << fit.held_out_median << ", max "
+                << fit.held_out_max << "\n"
+                << "  model, held out    median " << fit.model_median << ", max " << fit.model_max
+                << "\n";
+      json["basis_fit"] = {{"fitted", fit.fitted},
+                           {"held_out", fit.held_out},
+                           {"damping", fit.damping},
+                           {"fitted_median", fit.fitted_median},
+                           {"fitted_max", fit.fitted_max},
+                           {"held_out_median", fit.held_out_median},
+                           {"held_out_max", fit.held_out_max},
+                           {"model_median", fit.model_median},
+                           {"model_max", fit.model_max}};
+    } else {
+      std::cerr << "warning: no basis fit: " << fit.message << "\n";
+      json["basis_fit"] = {{"message", fit.message}};
+    }
+  }
   if (!FLAGS_output_dir.empty()) {
     if (!PublishOutputSet(FLAGS_output_dir,
                           {{"verification.csv", VerificationCsv(report, num_states)},
-                           {"verification.json", VerificationSummaryJson(report, options)}},
+                           {"verification.json", json.dump(2) + "\n"}},
                           &error)) {
       return Fail("--output_dir: " + error);
     }
@@ -1046,7 +1096,7 @@ bool RejectTrainingFlags(std::string* error) {
   static const char* const kOnSavedModels[] = {
       "model",         "points",         "out",           "output_dir",     "seed",
       "verify_starts", "verify_threads", "verify_tolerance", "fit_tolerance", "cost_gap_tolerance",
-      "export_c",      "prefix",         "input_matrix",
+      "export_c",      "prefix",         "input_matrix",  "basis_fit",
       "save_model"};  // --save_model has its own message (Main)
   const std::vector<std::string> shared = SharedProblemParameters();
   for (const auto& flag : OwnFlags()) {

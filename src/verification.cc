@@ -1,6 +1,10 @@
 #include "xtfc/verification.h"
 
+#include <numeric>
+#include <random>
 #include <sstream>
+
+#include "Eigen/SVD"
 
 #include "xtfc/simulation.h"
 
@@ -20,6 +24,113 @@ bool VerificationOptions::IsValid(std::string* error) const {
   }
   *error = out.str();
   return false;
+}
+
+bool BasisFitOptions::IsValid(std::string* error) const {
+  if (holdout_every < 2 || holdout_every > 1000000) {
+    *error = "holdout_every must be in [2, 1000000], got " + std::to_string(holdout_every);
+    return false;
+  }
+  return true;
+}
+
+BasisFitReport FitBasisToOptimum(const ValueModel& model, const VerificationReport& report,
+                                 const BasisFitOptions& options) {
+  BasisFitReport out;
+  if (!options.IsValid(&out.message)) return out;
+  std::vector<const StartVerification*> usable, fitted, held_out;
+  for (const StartVerification& v : report.starts) {
+    // x0 = 0 is exact by construction and has no relative error (as in the summary).
+    if (v.optimizer_success && v.optimizer_converged && v.j_opt > 0) usable.push_back(&v);
+  }
+  // Every holdout_every-th of a seeded permutation, in start order within each set. The swaps
+  // use the engine's output alone, which the standard fixes (its distributions it does not).
+  std::vector<int> order(usable.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::mt19937_64 random(options.seed);
+  for (size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[random() % i]);
+  std::vector<bool> held(usable.size(), false);
+  for (size_t r = 0; r < order.size(); ++r) {
+    held[order[r]] = r % options.holdout_every == static_cast<size_t>(options.holdout_every - 1);
+  }
+  for (size_t k = 0; k < usable.size(); ++k) (held[k] ? held_out : fitted).push_back(usable[k]);
+  out.fitted = static_cast<int>(fitted.size());
+  out.held_out = static_cast<int>(held_out.size());
+  if (held_out.empty() || out.fitted < 2) {
+    out.message = "the basis fit needs at least " + std::to_string(options.holdout_every) +
+                  " verified starts (every " + std::to_string(options.holdout_every) +
+                  "th is held out), got " + std::to_string(out.fitted + out.held_out);
+    return out;
+  }
+  const int n = model.num_states();
+  const int num_hidden = model.num_hidden();
+  // Rows scaled by 1 / J_opt fit the relative errors verification reports; columns scaled to
+  // unit norm so that the damping means the same for every model.
+  Eigen::MatrixXd a(out.fitted, num_hidden);
+  Eigen::VectorXd y(out.fitted);
+  Eigen::VectorXd phi(num_hidden);
+  for (int k = 0; k < out.fitted; ++k) {
+    const StartVerification& v = *fitted[k];
+    CHECK_EQ(v.x0.size(), n);
+    model.Features(v.x0.data(), phi.data());
+    a.row(k) = phi.transpose() / v.j_opt;
+    y[k] = (v.j_opt - v.x0.dot(model.quadratic() * v.x0)) / v.j_opt;
+  }
+  Eigen::VectorXd scale = a.colwise().norm().transpose();
+  for (int j = 0; j < num_hidden; ++j) {
+    if (!(scale[j] > 0)) scale[j] = 1.0;
+  }
+  a *= scale.cwiseInverse().asDiagonal();
+  // Ridge by SVD: for damping d, beta = V diag(s / (s^2 + d)) U^T y, and the leave-one-out
+  // residuals are (y - yhat)_i / (1 - h_ii) with h_ii = sum_k U_ik^2 s_k^2 / (s_k^2 + d), so
+  // every candidate d costs one pass over U.
+  const Eigen::BDCSVD<Eigen::MatrixXd> svd(a, Eigen::ComputeThinU | Eigen::ComputeThinV);
+  const Eigen::VectorXd& s = svd.singularValues();
+  const Eigen::MatrixXd& u = svd.matrixU();
+  if (!(s.size() > 0 && s[0] > 0) || !u.allFinite()) {
+    out.message = "the basis fit: the features vanish at the fitted starts";
+    return out;
+  }
+  const Eigen::VectorXd uty = u.transpose() * y;
+  const Eigen::MatrixXd u2 = u.cwiseAbs2();
+  const double s2max = s[0] * s[0];
+  double best_press = std::numeric_limits<double>::infinity();
+  for (int e = -16; e <= 0; ++e) {
+    const double d = std::pow(10.0, e) * s2max;
+    const Eigen::VectorXd shrink = s.cwiseAbs2().cwiseQuotient((s.cwiseAbs2().array() + d).matrix());
+    const Eigen::VectorXd fitted_values = u * shrink.cwiseProduct(uty);
+    const Eigen::VectorXd leverage = u2 * shrink;
+    const double press =
+        ((y - fitted_values).array() / (1.0 - leverage.array()).max(1e-12)).square().sum();
+    if (press < best_press) {
+      best_press = press;
+      out.damping = std::pow(10.0, e);
+    }
+  }
+  const double d = out.damping * s2max;
+  const Eigen::VectorXd coefficients =
+      svd.matrixV() *
+      s.cwiseQuotient((s.cwiseAbs2().array() + d).matrix()).cwiseProduct(uty);
+  ValueModel refit = model;
+  *refit.mutable_beta() = coefficients.cwiseQuotient(scale);
+  if (!refit.beta().allFinite()) {
+    out.message = "the basis fit: the refitted weights are not finite";
+    return out;
+  }
+  auto errors = [](const ValueModel& m, const std::vector<const StartVerification*>& starts,
+                   double* median, double* max) {
+    std::vector<double> e;
+    for (const StartVerification* v : starts) {
+      e.push_back(std::abs(m.Value(v->x0.data()) - v->j_opt) / v->j_opt);
+    }
+    *median = internal::Median(e);
+    *max = *std::max_element(e.begin(), e.end());
+  };
+  errors(refit, fitted, &out.fitted_median, &out.fitted_max);
+  errors(refit, held_out, &out.held_out_median, &out.held_out_max);
+  errors(model, held_out, &out.model_median, &out.model_max);
+  out.success = true;
+  return out;
 }
 
 namespace internal {

@@ -744,6 +744,31 @@ TEST_F(DriverTest, DriverEvaluatesAndVerifiesItsSavedModel) {
   const nlohmann::json j = nlohmann::json::parse(Slurp(dir_ / "verified" / "verification.json"));
   EXPECT_EQ(j["verified"], 4);
   EXPECT_LE(j["max_value_error"].get<double>(), 1e-6);
+  EXPECT_FALSE(j.contains("basis_fit"));
+
+  // --basis_fit refits the saved model's features to the verified J_opt, through the driver and
+  // xtfc_verify alike, and refuses what cannot hold out a start.
+  r = Run(XTFC_VERIFY, "--model=" + model.string() + " --num_starts=8 --basis_fit --output_dir=" +
+                           (dir_ / "basis").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("basis fit"), std::string::npos) << r.out;
+  const nlohmann::json fit =
+      nlohmann::json::parse(Slurp(dir_ / "basis" / "verification.json"))["basis_fit"];
+  EXPECT_EQ(fit["fitted"].get<int>() + fit["held_out"].get<int>(), 8) << fit.dump();
+  EXPECT_EQ(fit["held_out"], 2);
+  EXPECT_LE(fit["model_max"].get<double>(), 1e-6);
+  EXPECT_TRUE(std::isfinite(fit["held_out_max"].get<double>()));
+  r = Run(XTFC_NONLINEAR, "--model=" + model.string() + " --verify_starts=8 --basis_fit");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("refit, held out"), std::string::npos) << r.out;
+  r = Run(XTFC_NONLINEAR, "--model=" + model.string() + " --verify_starts=4 --basis_fit");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("--basis_fit: needs at least 8 starts, got 4"), std::string::npos) << r.err;
+  r = Run(XTFC_NONLINEAR, "--verify_starts=8 --basis_fit --output_dir=" + (dir_ / "no").string());
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("--basis_fit: refits a saved model's features; give it with --model"),
+            std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(dir_ / "no"));
 
   r = Run(XTFC_PENDULUM, "--model=" + model.string() + points);
   EXPECT_EQ(r.code, 1);

@@ -3,6 +3,7 @@
 #include "xtfc/verification.h"
 
 #include <cmath>
+#include <random>
 
 #include "xtfc/assessment.h"
 
@@ -101,6 +102,105 @@ TEST(Verify, SummaryCountsFailuresAndKeepsNaN) {
   EXPECT_EQ(s.learned_not_converged, 1);
   EXPECT_EQ(s.learned_worse_than_lqr, 1);
   EXPECT_TRUE(std::isnan(s.max_value_error));
+}
+
+// A verification report whose J_opt at each start is truth's V (the optimiser's part is not
+// under test here), with the trained model's V beside it.
+VerificationReport ReportOf(const ValueModel& truth, const ValueModel& model,
+                            const PointMatrix& starts) {
+  VerificationReport report;
+  for (int r = 0; r < starts.rows(); ++r) {
+    StartVerification v;
+    v.x0 = starts.row(r).transpose();
+    v.optimizer_success = v.optimizer_converged = true;
+    v.j_opt = truth.Value(v.x0.data());
+    CHECK(v.x0.isZero() || v.j_opt > 0);
+    v.value = model.Value(v.x0.data());
+    v.value_error = std::abs(v.value - v.j_opt) / v.j_opt;
+    report.starts.push_back(v);
+  }
+  report.summary = internal::Summarize(report.starts);
+  return report;
+}
+
+// Two states, 40 features, V = x^T x + phi . beta: the model and the truth share the features.
+ValueModel FeatureModel(double beta_scale, uint64_t beta_seed) {
+  ValueModelOptions options;
+  options.num_hidden = 40;
+  options.weight_scale = 1;
+  options.seed = 3;
+  ValueModel model(options, Eigen::VectorXd::Ones(2));
+  model.set_quadratic(Eigen::Matrix2d::Identity());
+  std::mt19937_64 random(beta_seed);
+  std::uniform_real_distribution<double> uniform(-1, 1);
+  for (int j = 0; j < model.num_hidden(); ++j) (*model.mutable_beta())[j] = beta_scale * uniform(random);
+  return model;
+}
+
+// Where J_opt is in the basis' span the refit finds it at starts it never saw, however far the
+// trained model is off: the diagnostic says the training, not the basis, limits V.
+TEST(FitBasisToOptimum, FindsAValueTheBasisHolds) {
+  const ValueModel truth = FeatureModel(0.1, 5);
+  const ValueModel trained = FeatureModel(0.0, 5);  // beta = 0: V = x^T x
+  const PointMatrix starts =
+      SpreadPoints(Eigen::Vector2d(-1, -1), Eigen::Vector2d(1, 1), 200, 4);
+  const VerificationReport report = ReportOf(truth, trained, starts);
+  const BasisFitReport fit = FitBasisToOptimum(trained, report);
+  ASSERT_TRUE(fit.success) << fit.message;
+  EXPECT_EQ(fit.fitted + fit.held_out, 200);
+  EXPECT_EQ(fit.held_out, 50);
+  EXPECT_LE(fit.fitted_max, 1e-6);
+  EXPECT_LE(fit.held_out_max, 1e-6);
+  EXPECT_GE(fit.model_median, 1e-3);
+  EXPECT_GT(fit.damping, 0);
+}
+
+// Where J_opt is not in the span (a ripple far finer than the features) the refit is no better
+// at held-out starts than the ripple's size: the basis limits V.
+TEST(FitBasisToOptimum, DoesNotFitWhatTheBasisCannotHold) {
+  const ValueModel trained = FeatureModel(0.0, 5);
+  const PointMatrix starts =
+      SpreadPoints(Eigen::Vector2d(-1, -1), Eigen::Vector2d(1, 1), 200, 4);
+  VerificationReport report = ReportOf(trained, trained, starts);
+  for (StartVerification& v : report.starts) {
+    v.j_opt *= 1 + 0.01 * std::sin(40 * v.x0[0]) * std::sin(40 * v.x0[1]);
+  }
+  const BasisFitReport fit = FitBasisToOptimum(trained, report);
+  ASSERT_TRUE(fit.success) << fit.message;
+  EXPECT_GE(fit.held_out_median, 1e-3);
+  EXPECT_LE(fit.held_out_max, 0.03);
+}
+
+// The held-out starts are a seeded draw: the same seed gives the same fit; unverified starts and
+// x0 = 0 (no relative error) take no part; too few starts is a reason, not a fit.
+TEST(FitBasisToOptimum, SplitsBySeedAndUsesVerifiedStartsOnly) {
+  const ValueModel truth = FeatureModel(0.1, 5);
+  const ValueModel trained = FeatureModel(0.0, 5);
+  PointMatrix starts = SpreadPoints(Eigen::Vector2d(-1, -1), Eigen::Vector2d(1, 1), 41, 4);
+  starts.row(40).setZero();
+  VerificationReport report = ReportOf(truth, trained, starts);
+  report.starts[40].j_opt = 0;
+  report.starts[0].optimizer_converged = false;
+  BasisFitOptions options;
+  options.seed = 1;
+  const BasisFitReport a = FitBasisToOptimum(trained, report, options);
+  const BasisFitReport b = FitBasisToOptimum(trained, report, options);
+  ASSERT_TRUE(a.success) << a.message;
+  EXPECT_EQ(a.fitted + a.held_out, 39);
+  EXPECT_EQ(a.held_out, 9);
+  EXPECT_EQ(a.held_out_max, b.held_out_max);
+  EXPECT_EQ(a.model_median, b.model_median);
+  options.seed = 2;
+  const BasisFitReport c = FitBasisToOptimum(trained, report, options);
+  ASSERT_TRUE(c.success) << c.message;
+  EXPECT_NE(a.model_median, c.model_median);
+
+  report.starts.resize(4);  // one of them unconverged: three usable
+  const BasisFitReport few = FitBasisToOptimum(trained, report, options);
+  EXPECT_FALSE(few.success);
+  EXPECT_NE(few.message.find("at least 4"), std::string::npos) << few.message;
+  options.holdout_every = 1;
+  EXPECT_FALSE(FitBasisToOptimum(trained, report, options).success);
 }
 
 TEST(VerificationOptions, RejectsBadValues) {

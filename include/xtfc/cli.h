@@ -341,6 +341,9 @@ bool SimulationFromFlags(SimulationOptions* options, std::string* error,
 // none when it is 0.
 bool VerificationFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
                            VerificationOptions* options, PointMatrix* starts, std::string* error);
+// --basis_fit is for a saved model's verification (saved_model) of at least two holdouts' worth
+// of starts; false with the reason otherwise.
+bool BasisFitFromFlags(bool saved_model, int64_t starts, std::string* error);
 // --x0 (default 0.9 times the domain's upper corner) and --mc_trajectories seeded uniform
 // starts in the domain.
 bool StartsFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
@@ -378,7 +381,8 @@ int Run(const std::string& name, const Problem& problem) {
     return Fail(error);
   }
   if (!VerificationFromFlags(record.domain_lower, record.domain_upper, &record.verify_options,
-                             &record.verify_starts, &error)) {
+                             &record.verify_starts, &error) ||
+      !BasisFitFromFlags(false, record.verify_starts.rows(), &error)) {
     return Fail(error);
   }
   // What Solve would refuse is bad input: refused here, before any work and any output.
@@ -406,8 +410,11 @@ int Run(const std::string& name, const Problem& problem) {
 // --output_dir, and its exit code: kSolveFailed where the optimiser failed at some start,
 // kClosedLoopContradicts where V is off the optimum (median over --cost_gap_tolerance) or the
 // learned closed loop does worse than the limited LQR somewhere, else kSuccess.
+// With --basis_fit and a model, it also refits the model's features to J_opt (FitBasisToOptimum)
+// and reports that on stdout and in verification.json under basis_fit; the exit code is unchanged.
 int ReportVerification(const std::string& title, const VerificationReport& report,
-                       const VerificationOptions& options, int num_states);
+                       const VerificationOptions& options, int num_states,
+                       const ValueModel* model = nullptr);
 
 // --model, --points and --out: a saved model and what to do with it (Main, xtfc_eval).
 struct SavedModelFlags {
@@ -691,10 +698,11 @@ int Main(int argc, char** argv, ProblemCli<Problem> cli = {}) {
     return Fail(error);
   }
   if (starts.rows() == 0) return Fail("--model: give --points, --verify_starts or --export_c");
+  if (!BasisFitFromFlags(true, starts.rows(), &error)) return Fail(error);
   if (!PrepareOutputs(&error)) return Fail(error);
   WarnOutsideTrainingBox(saved, starts);
   const VerificationReport report = Verify(problem, saved.model, starts, options);
-  return ReportVerification(cli.name, report, options, Problem::kNumStates);
+  return ReportVerification(cli.name, report, options, Problem::kNumStates, &saved.model);
 }
 
 }  // namespace xtfc::cli

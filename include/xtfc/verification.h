@@ -108,6 +108,44 @@ struct VerificationReport {
   VerificationSummary summary;
 };
 
+// How close the model's own basis can come to J_opt, apart from how it was trained: beta refitted
+// by ridge least squares to J_opt at the verified starts (every holdout_every-th held out), the
+// fixed features and quadratic part kept, on the relative errors |V - J_opt| / J_opt that
+// verification reports. The held-out starts are drawn from seed: a stride through a Halton set
+// (SpreadPoints) would pick a slab of the box, and the held-out error would be extrapolation. The ridge damping is chosen by leave-one-out cross-validation on the
+// fitted starts alone, so the held-out starts judge the refit without having chosen it. Held-out
+// errors near the trained model's say that the basis limits V, and more or steeper features (not
+// more training) would move it; held-out errors well below say that the training does. With
+// fewer starts than neurons the refit sees less of V than the HJB's collocation points do, so
+// its held-out error bounds the basis' own from above. Needs at least one start held out.
+struct BasisFitOptions {
+  int holdout_every = 4;  // one start in holdout_every is held out
+  uint64_t seed = 0;
+
+  bool IsValid(std::string* error) const;
+};
+
+struct BasisFitReport {
+  bool success = false;
+  std::string message;  // why not, when not
+  int fitted = 0;
+  int held_out = 0;
+  // The damping chosen, relative to the largest squared singular value of the fitted rows
+  // (columns scaled to unit norm).
+  double damping = kNaN;
+  // |V - J_opt| / J_opt of the refit on the starts it was fitted to, and on the held-out ones.
+  double fitted_median = kNaN;
+  double fitted_max = kNaN;
+  double held_out_median = kNaN;
+  double held_out_max = kNaN;
+  // The trained model's own errors on the same held-out starts.
+  double model_median = kNaN;
+  double model_max = kNaN;
+};
+
+BasisFitReport FitBasisToOptimum(const ValueModel& model, const VerificationReport& report,
+                                 const BasisFitOptions& options = BasisFitOptions());
+
 namespace internal {
 
 // A realised closed-loop cost.
