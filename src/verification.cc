@@ -83,7 +83,9 @@ BasisFitReport FitBasisToOptimum(const ValueModel& model, const VerificationRepo
   a *= scale.cwiseInverse().asDiagonal();
   // Ridge by SVD: for damping d, beta = V diag(s / (s^2 + d)) U^T y, and the leave-one-out
   // residuals are (y - yhat)_i / (1 - h_ii) with h_ii = sum_k U_ik^2 s_k^2 / (s_k^2 + d), so
-  // every candidate d costs one pass over U.
+  // every candidate d costs one pass over U. The candidates reach far below eps: fits whose
+  // weights cancel (the clipped pendulum's) need the small singular values, which BDCSVD
+  // resolves to eps times the largest.
   const Eigen::BDCSVD<Eigen::MatrixXd> svd(a, Eigen::ComputeThinU | Eigen::ComputeThinV);
   const Eigen::VectorXd& s = svd.singularValues();
   const Eigen::MatrixXd& u = svd.matrixU();
@@ -95,7 +97,7 @@ BasisFitReport FitBasisToOptimum(const ValueModel& model, const VerificationRepo
   const Eigen::MatrixXd u2 = u.cwiseAbs2();
   const double s2max = s[0] * s[0];
   double best_press = std::numeric_limits<double>::infinity();
-  for (int e = -16; e <= 0; ++e) {
+  for (int e = -28; e <= 0; ++e) {
     const double d = std::pow(10.0, e) * s2max;
     const Eigen::VectorXd shrink = s.cwiseAbs2().cwiseQuotient((s.cwiseAbs2().array() + d).matrix());
     const Eigen::VectorXd fitted_values = u * shrink.cwiseProduct(uty);

@@ -131,7 +131,7 @@ struct BasisFitReport {
   int fitted = 0;
   int held_out = 0;
   // The damping chosen, relative to the largest squared singular value of the fitted rows
-  // (columns scaled to unit norm).
+  // (columns scaled to unit norm), from the powers of ten 1e-28 .. 1.
   double damping = kNaN;
   // |V - J_opt| / J_opt of the refit on the starts it was fitted to, and on the held-out ones.
   double fitted_median = kNaN;
