@@ -59,7 +59,7 @@ int VerifyModel(const Problem& problem, const SavedModel& saved) {
   if (!(std::isfinite(FLAGS_cost_gap_tolerance) && FLAGS_cost_gap_tolerance > 0)) {
     return Fail("--cost_gap_tolerance: must be positive and finite");
   }
-  if (!BasisFitFromFlags(true, starts.rows(), &error)) return Fail(error);
+  if (!BasisFitFromFlags(starts.rows(), &error)) return Fail(error);
   if (!PrepareOutputs(&error)) return Fail(error);
 
   const VerificationReport report = Verify(problem, saved.model, starts, options);

@@ -17,6 +17,7 @@
 #include <iomanip>
 #include <limits>
 #include <map>
+#include <optional>
 #include <sstream>
 
 #include "ceres/types.h"
@@ -167,10 +168,10 @@ DEFINE_double(verify_tolerance, xtfc::TrajectoryOptimizerOptions().tolerance,
               "Relative change of the optimal cost at which the verifier's mesh refinement and "
               "horizon doubling stop.");
 DEFINE_bool(basis_fit, false,
-            "With --model and verification: refit the saved model's own features to J_opt at the "
-            "verified starts, every fourth held out, and print the held-out error beside the "
-            "model's: whether the basis or the training limits V (verification.h, "
-            "FitBasisToOptimum).");
+            "With verification (--verify_starts, or xtfc_verify): refit the model's own features "
+            "to J_opt at the verified starts, a seeded quarter held out, and print the held-out "
+            "error beside the model's: whether the basis or the training limits V "
+            "(verification.h, FitBasisToOptimum).");
 // Verdicts.
 DEFINE_double(fit_tolerance, 1e-2, "Loose fit (exit 4) above this rms HJB residual relative to "
                                    "the rms running cost on the validation points.");
@@ -561,6 +562,37 @@ Verdict Judge(const RunRecord& r) {
   return v;
 }
 
+namespace {
+
+std::string BasisFitText(const BasisFitReport& fit) {
+  std::ostringstream out;
+  out << std::setprecision(3);
+  if (!fit.success) return "basis fit            none: " + fit.message + "\n";
+  out << "basis fit            the model's features refitted to J_opt at " << fit.fitted
+      << " starts, " << fit.held_out << " held out (damping " << fit.damping
+      << ", by leave-one-out)\n"
+      << "  refit, fitted      median " << fit.fitted_median << ", max " << fit.fitted_max << "\n"
+      << "  refit, held out    median " << fit.held_out_median << ", max " << fit.held_out_max
+      << "\n"
+      << "  model, held out    median " << fit.model_median << ", max " << fit.model_max << "\n";
+  return out.str();
+}
+
+nlohmann::json BasisFitJson(const BasisFitReport& fit) {
+  if (!fit.success) return {{"message", fit.message}};
+  return {{"fitted", fit.fitted},
+          {"held_out", fit.held_out},
+          {"damping", fit.damping},
+          {"fitted_median", fit.fitted_median},
+          {"fitted_max", fit.fitted_max},
+          {"held_out_median", fit.held_out_median},
+          {"held_out_max", fit.held_out_max},
+          {"model_median", fit.model_median},
+          {"model_max", fit.model_max}};
+}
+
+}  // namespace
+
 nlohmann::json VerificationJson(const VerificationReport& report,
                                 const VerificationOptions& options) {
   const VerificationSummary& f = report.summary;
@@ -686,6 +718,7 @@ std::string SummaryJson(const RunRecord& r) {
                        {"not_decreasing", r.assessment.sublevel.not_decreasing}};
   if (r.verify_starts.rows() > 0) {
     j["verification"] = VerificationJson(r.assessment.verification, r.verify_options);
+    if (r.basis_fit) j["verification"]["basis_fit"] = BasisFitJson(*r.basis_fit);
   }
   const Verdict verdict = Judge(r);
   j["verdict"] = {{"exit_code", verdict.code},
@@ -954,19 +987,24 @@ bool ParametersFromFlags(const ParameterList& parameters, std::string* error) {
   return true;
 }
 
-bool BasisFitFromFlags(bool saved_model, int64_t starts, std::string* error) {
+bool BasisFitFromFlags(int64_t starts, std::string* error) {
   if (!FLAGS_basis_fit) return true;
-  if (!saved_model) {
-    *error = "--basis_fit: refits a saved model's features; give it with --model";
-    return false;
-  }
   const int needed = 2 * BasisFitOptions().holdout_every;
   if (starts < needed) {
-    *error = "--basis_fit: needs at least " + std::to_string(needed) + " starts, got " +
-             std::to_string(starts);
+    *error = "--basis_fit: refits the features to the verification's J_opt and needs at least " +
+             std::to_string(needed) + " starts (--verify_starts, or xtfc_verify's --num_starts "
+             "or --starts), got " + std::to_string(starts);
     return false;
   }
   return true;
+}
+
+std::optional<BasisFitReport> BasisFitIfAsked(const ValueModel& model,
+                                              const VerificationReport& report) {
+  if (!FLAGS_basis_fit || report.starts.empty()) return std::nullopt;
+  BasisFitOptions options;
+  options.seed = DeriveSeed(FLAGS_seed, 9);
+  return FitBasisToOptimum(model, report, options);
 }
 
 int ReportVerification(const std::string& title, const VerificationReport& report,
@@ -978,32 +1016,10 @@ int ReportVerification(const std::string& title, const VerificationReport& repor
             << " starts, " << f.seconds << " s\n"
             << VerificationStatistics(f);
   nlohmann::json json = VerificationJson(report, options);
-  if (FLAGS_basis_fit && model != nullptr) {
-    BasisFitOptions fit_options;
-    fit_options.seed = DeriveSeed(FLAGS_seed, 9);
-    const BasisFitReport fit = FitBasisToOptimum(*model, report, fit_options);
-    if (fit.success) {
-      std::cout << "basis fit            the model's features refitted to J_opt at " << fit.fitted
-                << " starts, " << fit.held_out << " held out (damping " << fit.damping
-                << ", by leave-one-out)\n"
-                << "  refit, fitted      median " << fit.fitted_median << ", max "
-                << fit.fitted_max << "\n"
-                << "  refit, held out    median " << fit.held_out_median << ", max "
-                << fit.held_out_max << "\n"
-                << "  model, held out    median " << fit.model_median << ", max " << fit.model_max
-                << "\n";
-      json["basis_fit"] = {{"fitted", fit.fitted},
-                           {"held_out", fit.held_out},
-                           {"damping", fit.damping},
-                           {"fitted_median", fit.fitted_median},
-                           {"fitted_max", fit.fitted_max},
-                           {"held_out_median", fit.held_out_median},
-                           {"held_out_max", fit.held_out_max},
-                           {"model_median", fit.model_median},
-                           {"model_max", fit.model_max}};
-    } else {
-      std::cerr << "warning: no basis fit: " << fit.message << "\n";
-      json["basis_fit"] = {{"message", fit.message}};
+  if (model != nullptr) {
+    if (const std::optional<BasisFitReport> fit = BasisFitIfAsked(*model, report)) {
+      std::cout << BasisFitText(*fit);
+      json["basis_fit"] = BasisFitJson(*fit);
     }
   }
   if (!FLAGS_output_dir.empty()) {
@@ -1831,6 +1847,7 @@ int Report(const RunRecord& r) {
     out << "verification against trajectory optimisation, " << f.starts << " starts, "
         << f.seconds << " s\n"
         << VerificationStatistics(f);
+    if (r.basis_fit) out << BasisFitText(*r.basis_fit);
   }
   std::cout << out.str();
   const Verdict verdict = Judge(r);

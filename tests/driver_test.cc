@@ -763,12 +763,21 @@ TEST_F(DriverTest, DriverEvaluatesAndVerifiesItsSavedModel) {
   EXPECT_NE(r.out.find("refit, held out"), std::string::npos) << r.out;
   r = Run(XTFC_NONLINEAR, "--model=" + model.string() + " --verify_starts=4 --basis_fit");
   EXPECT_EQ(r.code, 1);
-  EXPECT_NE(r.err.find("--basis_fit: needs at least 8 starts, got 4"), std::string::npos) << r.err;
-  r = Run(XTFC_NONLINEAR, "--verify_starts=8 --basis_fit --output_dir=" + (dir_ / "no").string());
+  EXPECT_NE(r.err.find("--basis_fit: refits the features to the verification's J_opt and needs "
+                       "at least 8 starts"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("got 4"), std::string::npos) << r.err;
+  r = Run(XTFC_NONLINEAR, "--basis_fit --output_dir=" + (dir_ / "no").string());
   EXPECT_EQ(r.code, 1);
-  EXPECT_NE(r.err.find("--basis_fit: refits a saved model's features; give it with --model"),
-            std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("got 0"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(dir_ / "no"));
+  // A training run's verification gets it too, in summary.json.
+  r = Run(XTFC_NONLINEAR, "--mc_trajectories=0 --verify_starts=8 --basis_fit --output_dir=" +
+                              (dir_ / "trained").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json trained =
+      nlohmann::json::parse(Slurp(dir_ / "trained" / "summary.json"))["verification"]["basis_fit"];
+  EXPECT_EQ(trained["held_out"], 2) << trained.dump();
+  EXPECT_LE(trained["model_max"].get<double>(), 1e-6);
 
   r = Run(XTFC_PENDULUM, "--model=" + model.string() + points);
   EXPECT_EQ(r.code, 1);

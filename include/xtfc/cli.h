@@ -36,6 +36,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -324,6 +325,7 @@ struct RunRecord {
   VerificationOptions verify_options;
   PointMatrix verify_starts;
   Assessment assessment;  // Assess() from these starts
+  std::optional<BasisFitReport> basis_fit;  // --basis_fit: of assessment.verification
 };
 
 // The value of --name (or -name, or "--name value") on the command line, its last occurrence,
@@ -341,9 +343,13 @@ bool SimulationFromFlags(SimulationOptions* options, std::string* error,
 // none when it is 0.
 bool VerificationFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
                            VerificationOptions* options, PointMatrix* starts, std::string* error);
-// --basis_fit is for a saved model's verification (saved_model) of at least two holdouts' worth
-// of starts; false with the reason otherwise.
-bool BasisFitFromFlags(bool saved_model, int64_t starts, std::string* error);
+// --basis_fit needs a verification of at least two holdouts' worth of starts; false with the
+// reason otherwise.
+bool BasisFitFromFlags(int64_t starts, std::string* error);
+// With --basis_fit, the model's features refitted to the report's J_opt (FitBasisToOptimum, its
+// held-out starts drawn from --seed); nothing without it or without starts.
+std::optional<BasisFitReport> BasisFitIfAsked(const ValueModel& model,
+                                              const VerificationReport& report);
 // --x0 (default 0.9 times the domain's upper corner) and --mc_trajectories seeded uniform
 // starts in the domain.
 bool StartsFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
@@ -382,7 +388,7 @@ int Run(const std::string& name, const Problem& problem) {
   }
   if (!VerificationFromFlags(record.domain_lower, record.domain_upper, &record.verify_options,
                              &record.verify_starts, &error) ||
-      !BasisFitFromFlags(false, record.verify_starts.rows(), &error)) {
+      !BasisFitFromFlags(record.verify_starts.rows(), &error)) {
     return Fail(error);
   }
   // What Solve would refuse is bad input: refused here, before any work and any output.
@@ -402,6 +408,7 @@ int Run(const std::string& name, const Problem& problem) {
   assess.verify_starts = record.verify_starts;
   assess.verification = record.verify_options;
   record.assessment = Assess(problem, record.model, assess, &record.summary.lqr);
+  record.basis_fit = BasisFitIfAsked(record.model, record.assessment.verification);
   return Report(record);
 }
 
@@ -698,7 +705,7 @@ int Main(int argc, char** argv, ProblemCli<Problem> cli = {}) {
     return Fail(error);
   }
   if (starts.rows() == 0) return Fail("--model: give --points, --verify_starts or --export_c");
-  if (!BasisFitFromFlags(true, starts.rows(), &error)) return Fail(error);
+  if (!BasisFitFromFlags(starts.rows(), &error)) return Fail(error);
   if (!PrepareOutputs(&error)) return Fail(error);
   WarnOutsideTrainingBox(saved, starts);
   const VerificationReport report = Verify(problem, saved.model, starts, options);
