@@ -1,5 +1,7 @@
 #include "xtfc/verification.h"
 
+#include <cmath>
+#include <limits>
 #include <numeric>
 #include <random>
 #include <sstream>
@@ -99,7 +101,8 @@ BasisFitReport FitBasisToOptimum(const ValueModel& model, const VerificationRepo
   double best_press = std::numeric_limits<double>::infinity();
   for (int e = -28; e <= 0; ++e) {
     const double d = std::pow(10.0, e) * s2max;
-    const Eigen::VectorXd shrink = s.cwiseAbs2().cwiseQuotient((s.cwiseAbs2().array() + d).matrix());
+    const Eigen::VectorXd shrink =
+        s.cwiseAbs2().cwiseQuotient((s.cwiseAbs2().array() + d).matrix());
     const Eigen::VectorXd fitted_values = u * shrink.cwiseProduct(uty);
     const Eigen::VectorXd leverage = u2 * shrink;
     const double press =
@@ -126,7 +129,9 @@ BasisFitReport FitBasisToOptimum(const ValueModel& model, const VerificationRepo
       e.push_back(std::abs(m.Value(v->x0.data()) - v->j_opt) / v->j_opt);
     }
     *median = internal::Median(e);
-    *max = *std::max_element(e.begin(), e.end());
+    // A NaN (a V that overflowed) makes the maximum NaN rather than vanish, as in the summary.
+    *max = 0;
+    for (double x : e) *max = std::isnan(x) || std::isnan(*max) ? kNaN : std::max(*max, x);
   };
   errors(refit, fitted, &out.fitted_median, &out.fitted_max);
   errors(refit, held_out, &out.held_out_median, &out.held_out_max);

@@ -109,15 +109,15 @@ struct VerificationReport {
 };
 
 // How close the model's own basis can come to J_opt, apart from how it was trained: beta refitted
-// by ridge least squares to J_opt at the verified starts (every holdout_every-th held out), the
-// fixed features and quadratic part kept, on the relative errors |V - J_opt| / J_opt that
-// verification reports. The held-out starts are drawn from seed: a stride through a Halton set
-// (SpreadPoints) would pick a slab of the box, and the held-out error would be extrapolation. The ridge damping is chosen by leave-one-out cross-validation on the
-// fitted starts alone, so the held-out starts judge the refit without having chosen it. Held-out
-// errors near the trained model's say that the basis limits V, and more or steeper features (not
-// more training) would move it; held-out errors well below say that the training does. With
-// fewer starts than neurons the refit sees less of V than the HJB's collocation points do, so
-// its held-out error bounds the basis' own from above. Needs at least one start held out.
+// by ridge least squares to J_opt at the verified starts, the fixed features and quadratic part
+// kept, on the relative errors |V - J_opt| / J_opt that verification reports. One start in
+// holdout_every is held out, drawn from seed: a stride through a Halton set (SpreadPoints) would
+// pick a slab of the box, and the held-out error would be extrapolation. The damping is chosen by
+// leave-one-out cross-validation on the fitted starts alone, so the held-out starts judge a refit
+// they did not choose. Held-out errors near the trained model's say that the basis limits V, and
+// more or steeper features (not more training) would move it; errors well below say that the
+// training does. The refit sees only the starts, fewer than the HJB's collocation points, so its
+// held-out error bounds the basis' own from above.
 struct BasisFitOptions {
   int holdout_every = 4;  // one start in holdout_every is held out
   uint64_t seed = 0;
