@@ -1,5 +1,6 @@
 #include "xtfc/verification.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <numeric>
