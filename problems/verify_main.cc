@@ -1,11 +1,13 @@
 // xtfc_verify: checks a saved model against trajectory optimisation, where no closed form can.
 //
 //   xtfc_verify --model=model.json [--num_starts=44 | --starts=states.csv] [--output_dir=DIR]
+//               [--basis_fit]
 //
 // For each start: J_opt by direct multiple shooting (trajectory_optimization.h, with its own
 // error estimate), V(x0), and the realised costs of the learned and the limited LQR closed
 // loops (verification.h). Prints the statistics; --output_dir gets verification.csv (per start)
-// and verification.json (the statistics). Exit codes: 0 verified and consistent; 1 bad input;
+// and verification.json (the statistics; with --basis_fit also the model's features refitted to
+// J_opt, verification.h's FitBasisToOptimum). Exit codes: 0 verified and consistent; 1 bad input;
 // 2 the optimiser failed at some start; 5 V is off the optimum (median |V - J_opt| / J_opt above
 // --cost_gap_tolerance) or the learned closed loop does worse than the limited LQR somewhere.
 
