@@ -133,7 +133,8 @@ ValueModel FeatureModel(double beta_scale, uint64_t beta_seed) {
   model.set_quadratic(Eigen::Matrix2d::Identity());
   std::mt19937_64 random(beta_seed);
   std::uniform_real_distribution<double> uniform(-1, 1);
-  for (int j = 0; j < model.num_hidden(); ++j) (*model.mutable_beta())[j] = beta_scale * uniform(random);
+  Eigen::VectorXd& beta = *model.mutable_beta();
+  for (int j = 0; j < model.num_hidden(); ++j) beta[j] = beta_scale * uniform(random);
   return model;
 }
 
