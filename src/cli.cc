@@ -931,8 +931,11 @@ std::string VerificationCsv(const VerificationReport& report, int num_states) {
 }
 
 std::string VerificationSummaryJson(const VerificationReport& report,
-                                    const VerificationOptions& options) {
-  return VerificationJson(report, options).dump(2) + "\n";
+                                    const VerificationOptions& options,
+                                    const BasisFitReport* basis_fit) {
+  nlohmann::json j = VerificationJson(report, options);
+  if (basis_fit != nullptr) j["basis_fit"] = BasisFitJson(*basis_fit);
+  return j.dump(2) + "\n";
 }
 
 std::vector<std::string> SharedProblemParameters() {
@@ -1015,17 +1018,14 @@ int ReportVerification(const std::string& title, const VerificationReport& repor
   std::cout << std::setprecision(3) << title << ": " << f.starts
             << " starts, " << f.seconds << " s\n"
             << VerificationStatistics(f);
-  nlohmann::json json = VerificationJson(report, options);
-  if (model != nullptr) {
-    if (const std::optional<BasisFitReport> fit = BasisFitIfAsked(*model, report)) {
-      std::cout << BasisFitText(*fit);
-      json["basis_fit"] = BasisFitJson(*fit);
-    }
-  }
+  std::optional<BasisFitReport> fit;
+  if (model != nullptr) fit = BasisFitIfAsked(*model, report);
+  if (fit) std::cout << BasisFitText(*fit);
   if (!FLAGS_output_dir.empty()) {
     if (!PublishOutputSet(FLAGS_output_dir,
                           {{"verification.csv", VerificationCsv(report, num_states)},
-                           {"verification.json", json.dump(2) + "\n"}},
+                           {"verification.json",
+                            VerificationSummaryJson(report, options, fit ? &*fit : nullptr)}},
                           &error)) {
       return Fail("--output_dir: " + error);
     }

@@ -115,10 +115,10 @@ TEST(TrainingRegion, KeptWhereItLosesFewerRuns) {
 }
 
 // The pendulum under its tanh limit at the driver's settings, at the feature draw of its --seed=8:
-// growing the region takes the boundary's worst closed-loop gap from 2.3e-2 to 3e-5, while the
-// median, at the closed-loop integration's accuracy, moves from 4.7e-6 to 8.3e-6. Below a tenth
-// of the rollout tolerance the median agrees either way, so the round is kept; asked for exact
-// agreement (a tolerance of 0) the median's drift rejects it.
+// growing the region takes the boundary's worst closed-loop gap down by orders of magnitude, while
+// the median, at the closed-loop integration's accuracy, drifts up. Below a tenth of the rollout
+// tolerance the median agrees either way, so the round is kept; asked for exact agreement (a
+// tolerance of 0) the median's drift rejects it.
 TEST(TrainingRegion, KeptWhereTheWorstStartImprovesAndTheMedianAgreesAlready) {
   Pendulum problem;
   problem.control_limits.type = ControlLimitType::kTanh;

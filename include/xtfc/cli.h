@@ -139,10 +139,12 @@ bool FlagGiven(const std::string& name);
 
 // The statistics of a verification, four indented lines for a human summary.
 std::string VerificationStatistics(const VerificationSummary& summary);
-// Per start (verification.csv) and summarised (JSON) outcomes of a verification.
+// Per start (verification.csv) and summarised (JSON) outcomes of a verification; the JSON
+// carries a basis fit of it under basis_fit when one is given.
 std::string VerificationCsv(const VerificationReport& report, int num_states);
 std::string VerificationSummaryJson(const VerificationReport& report,
-                                    const VerificationOptions& options);
+                                    const VerificationOptions& options,
+                                    const BasisFitReport* basis_fit = nullptr);
 
 // Warns on stderr how many states lie outside the model's training box; returns that count.
 int WarnOutsideTrainingBox(const SavedModel& saved, const PointMatrix& states);
