@@ -77,6 +77,28 @@ TEST(OptimizeTrajectory, ClippedPendulumRespectsTheBox) {
   EXPECT_GT(reach, M_PI / 2);
 }
 
+// Three torques on their bounds for most of the way home, from near a corner of the box: with a
+// softer defect penalty the multipliers crept and the continuity defects never closed here (the
+// one failure of xtfc_verify's 1600 starts on xtfc_detumbling --u_max=0.5).
+TEST(OptimizeTrajectory, TorqueBoxFromNearACornerCloses) {
+  Detumbling problem;  // Q = R = I: without the box V* = x^T J x (k = 1)
+  problem.control_limits.type = ControlLimitType::kClip;
+  problem.control_limits.lower.setConstant(-0.5);
+  problem.control_limits.upper.setConstant(0.5);
+  const double x0[3] = {-0.986331, 0.96584, -0.986925};
+  const TrajectoryOptimum opt = OptimizeTrajectory(problem, x0, TrajectoryOptimizerOptions());
+  ASSERT_TRUE(opt.success) << opt.message;
+  EXPECT_TRUE(opt.converged);
+  EXPECT_LE(opt.max_defect, 1e-9);
+  double largest = 0;
+  for (double u : opt.u) largest = std::max(largest, std::abs(u));
+  EXPECT_LE(largest, 0.5 + 1e-9);
+  EXPECT_GT(largest, 0.5 - 1e-6);
+  // A box can only cost more than the unlimited optimum, and it binds here.
+  const Eigen::Map<const Eigen::Vector3d> x(x0);
+  EXPECT_GT(opt.cost, 1.01 * x.dot(problem.inertia * x));
+}
+
 // From two different start guesses the optimiser reaches the same optimum.
 TEST(OptimizeTrajectory, SameOptimumFromAnotherGuess) {
   Pendulum problem;

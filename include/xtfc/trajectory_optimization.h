@@ -657,18 +657,22 @@ class ShootingProblem {
 
   // The penalties relative to the cost's curvature, times growth: rho for the defects from the
   // terminal weight P (cost per state squared), and per node rho_k for the box from R times the
-  // node's share of the time axis (the cost per control squared there). 1e3 of each lets the
-  // multipliers converge in a few outer iterations while the inner problem keeps a condition
-  // number that Cholesky handles.
+  // node's share of the time axis (the cost per control squared there). The multipliers
+  // converge linearly, at a rate that improves with the penalty, and every outer iteration is
+  // an inner solve of hundreds of LM iterations where a box binds; so the defects get a stiff
+  // kDefectPenalty, which the inner normal equations still factor accurately (J_opt moves by
+  // less than 1e-7 of itself against a penalty 100x softer, on every problem in the README).
+  // A stiffer box penalty than kBoundPenalty made the inner solves slower, not the outer loop
+  // shorter: its residuals switch on and off as controls reach the bound.
   void SetPenalties(double growth) {
     const double terminal = (terminal_upper_.transpose() * terminal_upper_).norm();
-    multipliers_.sqrt_penalty = std::sqrt(1e3 * growth * std::max(terminal, 1e-12));
+    multipliers_.sqrt_penalty = std::sqrt(kDefectPenalty * growth * std::max(terminal, 1e-12));
     const double r = law_.control_weight().norm();
     const int nodes = num_intervals() + 1;
     multipliers_.sqrt_bound_penalty.resize(nodes);
     multipliers_.mu.resize(nodes * 2 * m, 0.0);
     for (int k = 0; k < nodes; ++k) {
-      multipliers_.sqrt_bound_penalty[k] = std::sqrt(1e3 * growth * r * NodeShare(k));
+      multipliers_.sqrt_bound_penalty[k] = std::sqrt(kBoundPenalty * growth * r * NodeShare(k));
     }
   }
 
@@ -690,6 +694,8 @@ class ShootingProblem {
   internal::MultiplierState multipliers_;
   bool use_dogleg_ = false;
   static constexpr int kLevenbergMarquardtIterations = 100;
+  static constexpr double kDefectPenalty = 1e5;
+  static constexpr double kBoundPenalty = 1e3;
 };
 
 namespace internal {
