@@ -77,9 +77,9 @@ TEST(OptimizeTrajectory, ClippedPendulumRespectsTheBox) {
   EXPECT_GT(reach, M_PI / 2);
 }
 
-// Three torques on their bounds for most of the way home, from near a corner of the box: with a
-// softer defect penalty the multipliers crept and the continuity defects never closed here (the
-// one failure of xtfc_verify's 1600 starts on xtfc_detumbling --u_max=0.5).
+// Three torques on their bounds for most of the way home, from near a corner of the box: the
+// continuity defects close only if the multipliers converge fast enough (the defect penalty,
+// README "Without a closed form: verification").
 TEST(OptimizeTrajectory, TorqueBoxFromNearACornerCloses) {
   Detumbling problem;  // Q = R = I: without the box V* = x^T J x (k = 1)
   problem.control_limits.type = ControlLimitType::kClip;

@@ -660,10 +660,10 @@ class ShootingProblem {
   // node's share of the time axis (the cost per control squared there). The multipliers
   // converge linearly, at a rate that improves with the penalty, and every outer iteration is
   // an inner solve of hundreds of LM iterations where a box binds; so the defects get a stiff
-  // kDefectPenalty, which the inner normal equations still factor accurately (J_opt moves by
-  // less than 1e-7 of itself against a penalty 100x softer, on every problem in the README).
-  // A stiffer box penalty than kBoundPenalty made the inner solves slower, not the outer loop
-  // shorter: its residuals switch on and off as controls reach the bound.
+  // kDefectPenalty, which the inner normal equations still factor accurately (README, "Without
+  // a closed form: verification": J_opt does not move against a softer one). The box keeps a
+  // softer kBoundPenalty: its residuals switch on and off as controls reach the bound, and a
+  // stiffer one makes the inner solves slower rather than the outer loop shorter.
   void SetPenalties(double growth) {
     const double terminal = (terminal_upper_.transpose() * terminal_upper_).norm();
     multipliers_.sqrt_penalty = std::sqrt(kDefectPenalty * growth * std::max(terminal, 1e-12));
