@@ -12,6 +12,17 @@
 #include "xtfc/simulation.h"
 
 namespace xtfc {
+namespace {
+
+// The largest of x, NaN if x is empty: a NaN (a diverged closed loop, a V that overflowed) makes
+// the maximum NaN rather than vanish.
+double MaxOrNaN(const std::vector<double>& x) {
+  double m = x.empty() ? kNaN : -std::numeric_limits<double>::infinity();
+  for (double v : x) m = std::isnan(v) || std::isnan(m) ? kNaN : std::max(m, v);
+  return m;
+}
+
+}  // namespace
 
 bool VerificationOptions::IsValid(std::string* error) const {
   if (!optimizer.IsValid(error)) return false;
@@ -130,9 +141,7 @@ BasisFitReport FitBasisToOptimum(const ValueModel& model, const VerificationRepo
       e.push_back(std::abs(m.Value(v->x0.data()) - v->j_opt) / v->j_opt);
     }
     *median = internal::Median(e);
-    // A NaN (a V that overflowed) makes the maximum NaN rather than vanish, as in the summary.
-    *max = 0;
-    for (double x : e) *max = std::isnan(x) || std::isnan(*max) ? kNaN : std::max(*max, x);
+    *max = MaxOrNaN(e);
   };
   errors(refit, fitted, &out.fitted_median, &out.fitted_max);
   errors(refit, held_out, &out.held_out_median, &out.held_out_max);
@@ -166,18 +175,12 @@ VerificationSummary Summarize(const std::vector<StartVerification>& starts) {
     s.learned_worse_than_lqr += !v.learned_converged || !std::isfinite(v.j_learned) ||
                                 v.j_learned > v.j_lqr * (1 + kCostTieTolerance);
   }
-  auto max_of = [](const std::vector<double>& x) {
-    double m = x.empty() ? kNaN : -std::numeric_limits<double>::infinity();
-    // A NaN (a diverged closed loop) makes the maximum NaN rather than vanish.
-    for (double v : x) m = std::isnan(v) || std::isnan(m) ? kNaN : std::max(m, v);
-    return m;
-  };
   s.median_value_error = Median(value);
-  s.max_value_error = max_of(value);
+  s.max_value_error = MaxOrNaN(value);
   s.median_learned_gap = Median(learned);
-  s.max_learned_gap = max_of(learned);
+  s.max_learned_gap = MaxOrNaN(learned);
   s.median_lqr_gap = Median(lqr);
-  s.max_lqr_gap = max_of(lqr);
+  s.max_lqr_gap = MaxOrNaN(lqr);
   s.max_j_opt_error = s.verified > 0 ? max_error : kNaN;
   return s;
 }
