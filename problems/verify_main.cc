@@ -1,15 +1,16 @@
 // xtfc_verify: checks a saved model against trajectory optimisation, where no closed form can.
 //
 //   xtfc_verify --model=model.json [--num_starts=44 | --starts=states.csv] [--output_dir=DIR]
-//               [--basis_fit]
+//               [--basis_fit [--basis_sizes=N1,N2,...]]
 //
 // For each start: J_opt by direct multiple shooting (trajectory_optimization.h, with its own
 // error estimate), V(x0), and the realised costs of the learned and the limited LQR closed
 // loops (verification.h). Prints the statistics; --output_dir gets verification.csv (per start)
 // and verification.json (the statistics; with --basis_fit also the model's features refitted to
-// J_opt, verification.h's FitBasisToOptimum). Exit codes: 0 verified and consistent; 1 bad input;
-// 2 the optimiser failed at some start; 5 V is off the optimum (median |V - J_opt| / J_opt above
-// --cost_gap_tolerance) or the learned closed loop does worse than the limited LQR somewhere.
+// J_opt, verification.h's FitBasisToOptimum, and fresh bases of --basis_sizes neurons). Exit
+// codes: 0 verified and consistent; 1 bad input; 2 the optimiser failed at some start; 5 V is off
+// the optimum (median |V - J_opt| / J_opt above --cost_gap_tolerance) or the learned closed loop
+// does worse than the limited LQR somewhere.
 
 #include <filesystem>
 #include <iomanip>
@@ -65,7 +66,7 @@ int VerifyModel(const Problem& problem, const SavedModel& saved) {
   if (!PrepareOutputs(&error)) return Fail(error);
 
   const VerificationReport report = Verify(problem, saved.model, starts, options);
-  return ReportVerification("xtfc_verify " + saved.problem, report, options, n, &saved.model);
+  return ReportVerification("xtfc_verify " + saved.problem, report, options, n, &saved);
 }
 
 int ToolMain() {

@@ -172,6 +172,10 @@ DEFINE_bool(basis_fit, false,
             "to J_opt at the verified starts, a seeded quarter held out, and print the held-out "
             "error beside the model's: whether the basis or the training limits V "
             "(verification.h, FitBasisToOptimum).");
+DEFINE_string(basis_sizes, "",
+              "With --basis_fit: also refit fresh bases of these sizes (comma-separated neuron "
+              "counts), drawn as the model's features were, on the same held-out split: how "
+              "large a basis V needs (verification.h, BasisFitOptions::sizes).");
 // Verdicts.
 DEFINE_double(fit_tolerance, 1e-2, "Loose fit (exit 4) above this rms HJB residual relative to "
                                    "the rms running cost on the validation points.");
@@ -564,31 +568,84 @@ Verdict Judge(const RunRecord& r) {
 
 namespace {
 
+// --basis_sizes: comma-separated neuron counts in [1, kMaxBasisSize]; none when empty.
+bool BasisSizesFromFlags(std::vector<int>* sizes, std::string* error) {
+  sizes->clear();
+  if (FLAGS_basis_sizes.empty()) return true;
+  const std::string& text = FLAGS_basis_sizes;
+  const int count = static_cast<int>(std::count(text.begin(), text.end(), ',')) + 1;
+  std::vector<double> values;
+  std::string reason;
+  if (!ParseNumbers(text, count, &values, &reason)) {
+    *error = "--basis_sizes: " + reason;
+    return false;
+  }
+  for (double v : values) {
+    if (!(v >= 1 && v <= kMaxBasisSize && v == std::floor(v))) {
+      *error = "--basis_sizes: each must be a whole number of neurons in [1, " +
+               std::to_string(kMaxBasisSize) + "], got " + FormatNumber(v);
+      return false;
+    }
+    sizes->push_back(static_cast<int>(v));
+  }
+  return true;
+}
+
 std::string BasisFitText(const BasisFitReport& fit) {
   std::ostringstream out;
   out << std::setprecision(3);
   if (!fit.success) return "basis fit            none: " + fit.message + "\n";
+  const BasisRefit& own = fit.refit;
   out << "basis fit            the model's features refitted to J_opt at " << fit.fitted
-      << " starts, " << fit.held_out << " held out (damping " << fit.damping
+      << " starts, " << fit.held_out << " held out (damping " << own.damping
       << ", by leave-one-out)\n"
-      << "  refit, fitted      median " << fit.fitted_median << ", max " << fit.fitted_max << "\n"
-      << "  refit, held out    median " << fit.held_out_median << ", max " << fit.held_out_max
+      << "  refit, fitted      median " << own.fitted_median << ", max " << own.fitted_max << "\n"
+      << "  refit, held out    median " << own.held_out_median << ", max " << own.held_out_max
       << "\n"
       << "  model, held out    median " << fit.model_median << ", max " << fit.model_max << "\n";
+  for (const BasisRefit& size : fit.sizes) {
+    std::ostringstream label;
+    label << "  " << size.num_hidden << " fresh";
+    out << std::left << std::setw(21) << label.str() << std::right;
+    if (!size.success) {
+      out << "none: " << size.message << "\n";
+      continue;
+    }
+    out << "held out median " << size.held_out_median << ", max " << size.held_out_max
+        << " (fitted " << size.fitted_median << " / " << size.fitted_max << ", damping "
+        << size.damping << ")";
+    // More neurons than fitted starts interpolate them: the held-out error is then the data's
+    // limit, not the basis'.
+    if (size.num_hidden > fit.fitted) out << "; more neurons than fitted starts";
+    out << "\n";
+  }
   return out.str();
+}
+
+nlohmann::json BasisRefitJson(const BasisRefit& refit) {
+  if (!refit.success) return {{"num_hidden", refit.num_hidden}, {"message", refit.message}};
+  return {{"num_hidden", refit.num_hidden},
+          {"damping", refit.damping},
+          {"fitted_median", refit.fitted_median},
+          {"fitted_max", refit.fitted_max},
+          {"held_out_median", refit.held_out_median},
+          {"held_out_max", refit.held_out_max}};
 }
 
 nlohmann::json BasisFitJson(const BasisFitReport& fit) {
   if (!fit.success) return {{"message", fit.message}};
-  return {{"fitted", fit.fitted},
-          {"held_out", fit.held_out},
-          {"damping", fit.damping},
-          {"fitted_median", fit.fitted_median},
-          {"fitted_max", fit.fitted_max},
-          {"held_out_median", fit.held_out_median},
-          {"held_out_max", fit.held_out_max},
-          {"model_median", fit.model_median},
-          {"model_max", fit.model_max}};
+  // The model's own refit at the top level, as before fresh bases existed.
+  nlohmann::json j = BasisRefitJson(fit.refit);
+  j["fitted"] = fit.fitted;
+  j["held_out"] = fit.held_out;
+  j["model_median"] = fit.model_median;
+  j["model_max"] = fit.model_max;
+  if (!fit.sizes.empty()) {
+    nlohmann::json sizes = nlohmann::json::array();
+    for (const BasisRefit& size : fit.sizes) sizes.push_back(BasisRefitJson(size));
+    j["sizes"] = sizes;
+  }
+  return j;
 }
 
 }  // namespace
@@ -991,7 +1048,15 @@ bool ParametersFromFlags(const ParameterList& parameters, std::string* error) {
 }
 
 bool BasisFitFromFlags(int64_t starts, std::string* error) {
-  if (!FLAGS_basis_fit) return true;
+  if (!FLAGS_basis_fit) {
+    if (!FLAGS_basis_sizes.empty()) {
+      *error = "--basis_sizes: needs --basis_fit";
+      return false;
+    }
+    return true;
+  }
+  std::vector<int> sizes;
+  if (!BasisSizesFromFlags(&sizes, error)) return false;
   const int needed = 2 * BasisFitOptions().holdout_every;
   if (starts < needed) {
     *error = "--basis_fit: refits the features to the verification's J_opt and needs at least " +
@@ -1003,23 +1068,32 @@ bool BasisFitFromFlags(int64_t starts, std::string* error) {
 }
 
 std::optional<BasisFitReport> BasisFitIfAsked(const ValueModel& model,
-                                              const VerificationReport& report) {
+                                              const VerificationReport& report,
+                                              const Eigen::VectorXd& lower,
+                                              const Eigen::VectorXd& upper) {
   if (!FLAGS_basis_fit || report.starts.empty()) return std::nullopt;
   BasisFitOptions options;
   options.seed = DeriveSeed(FLAGS_seed, 9);
+  std::string error;
+  // BasisFitFromFlags has checked the flag; a bad one here is a programming error.
+  CHECK(BasisSizesFromFlags(&options.sizes, &error)) << error;
+  options.lower = lower;
+  options.upper = upper;
   return FitBasisToOptimum(model, report, options);
 }
 
 int ReportVerification(const std::string& title, const VerificationReport& report,
                        const VerificationOptions& options, int num_states,
-                       const ValueModel* model) {
+                       const SavedModel* saved) {
   const VerificationSummary& f = report.summary;
   std::string error;
   std::cout << std::setprecision(3) << title << ": " << f.starts
             << " starts, " << f.seconds << " s\n"
             << VerificationStatistics(f);
   std::optional<BasisFitReport> fit;
-  if (model != nullptr) fit = BasisFitIfAsked(*model, report);
+  if (saved != nullptr) {
+    fit = BasisFitIfAsked(saved->model, report, saved->domain_lower, saved->domain_upper);
+  }
   if (fit) std::cout << BasisFitText(*fit);
   if (!FLAGS_output_dir.empty()) {
     if (!PublishOutputSet(FLAGS_output_dir,
@@ -1112,7 +1186,7 @@ bool RejectTrainingFlags(std::string* error) {
   static const char* const kOnSavedModels[] = {
       "model",         "points",         "out",           "output_dir",     "seed",
       "verify_starts", "verify_threads", "verify_tolerance", "fit_tolerance", "cost_gap_tolerance",
-      "export_c",      "prefix",         "input_matrix",  "basis_fit",
+      "export_c",      "prefix",         "input_matrix",  "basis_fit",     "basis_sizes",
       "save_model"};  // --save_model has its own message (Main)
   const std::vector<std::string> shared = SharedProblemParameters();
   for (const auto& flag : OwnFlags()) {

@@ -9,6 +9,7 @@
 
 #include "Eigen/SVD"
 
+#include "xtfc/solver.h"
 #include "xtfc/simulation.h"
 
 namespace xtfc {
@@ -45,50 +46,57 @@ bool BasisFitOptions::IsValid(std::string* error) const {
     *error = "holdout_every must be in [2, 1000000], got " + std::to_string(holdout_every);
     return false;
   }
+  for (int size : sizes) {
+    if (size < 1 || size > kMaxBasisSize) {
+      *error = "sizes must be in [1, " + std::to_string(kMaxBasisSize) + "], got " +
+               std::to_string(size);
+      return false;
+    }
+  }
+  if (!sizes.empty()) {
+    const bool box = lower.size() > 0 && lower.size() == upper.size() && lower.allFinite() &&
+                     upper.allFinite() && (lower.array() < upper.array()).all();
+    if (!box) {
+      *error = "sizes: lower and upper must be the model's domain, lower < upper";
+      return false;
+    }
+  }
   return true;
 }
 
-BasisFitReport FitBasisToOptimum(const ValueModel& model, const VerificationReport& report,
-                                 const BasisFitOptions& options) {
-  BasisFitReport out;
-  if (!options.IsValid(&out.message)) return out;
-  std::vector<const StartVerification*> usable, fitted, held_out;
-  for (const StartVerification& v : report.starts) {
-    // x0 = 0 is exact by construction and has no relative error (as in the summary).
-    if (v.optimizer_success && v.optimizer_converged && v.j_opt > 0) usable.push_back(&v);
+namespace {
+
+using StartList = std::vector<const StartVerification*>;
+
+// Median and max of |V - J_opt| / J_opt over starts.
+void RelativeErrors(const ValueModel& m, const StartList& starts, double* median, double* max) {
+  std::vector<double> e;
+  for (const StartVerification* v : starts) {
+    e.push_back(std::abs(m.Value(v->x0.data()) - v->j_opt) / v->j_opt);
   }
-  // Every holdout_every-th of a seeded permutation, in start order within each set. The swaps
-  // use the engine's output alone, which the standard fixes (its distributions it does not).
-  std::vector<int> order(usable.size());
-  std::iota(order.begin(), order.end(), 0);
-  std::mt19937_64 random(options.seed);
-  for (size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[random() % i]);
-  std::vector<bool> held(usable.size(), false);
-  for (size_t r = 0; r < order.size(); ++r) {
-    held[order[r]] = r % options.holdout_every == static_cast<size_t>(options.holdout_every - 1);
-  }
-  for (size_t k = 0; k < usable.size(); ++k) (held[k] ? held_out : fitted).push_back(usable[k]);
-  out.fitted = static_cast<int>(fitted.size());
-  out.held_out = static_cast<int>(held_out.size());
-  if (held_out.empty() || out.fitted < 2) {
-    out.message = "the basis fit needs at least " + std::to_string(options.holdout_every) +
-                  " verified starts (every " + std::to_string(options.holdout_every) +
-                  "th is held out), got " + std::to_string(out.fitted + out.held_out);
-    return out;
-  }
-  const int n = model.num_states();
-  const int num_hidden = model.num_hidden();
+  *median = internal::Median(e);
+  *max = MaxOrNaN(e);
+}
+
+// basis' beta refitted to J_opt at the fitted starts (ridge, damping by leave-one-out), judged
+// on both sets.
+BasisRefit Refit(const ValueModel& basis, const StartList& fitted, const StartList& held_out) {
+  BasisRefit out;
+  const int n = basis.num_states();
+  const int num_hidden = basis.num_hidden();
+  const int rows = static_cast<int>(fitted.size());
+  out.num_hidden = num_hidden;
   // Rows scaled by 1 / J_opt fit the relative errors verification reports; columns scaled to
   // unit norm so that the damping means the same for every model.
-  Eigen::MatrixXd a(out.fitted, num_hidden);
-  Eigen::VectorXd y(out.fitted);
+  Eigen::MatrixXd a(rows, num_hidden);
+  Eigen::VectorXd y(rows);
   Eigen::VectorXd phi(num_hidden);
-  for (int k = 0; k < out.fitted; ++k) {
+  for (int k = 0; k < rows; ++k) {
     const StartVerification& v = *fitted[k];
     CHECK_EQ(v.x0.size(), n);
-    model.Features(v.x0.data(), phi.data());
+    basis.Features(v.x0.data(), phi.data());
     a.row(k) = phi.transpose() / v.j_opt;
-    y[k] = (v.j_opt - v.x0.dot(model.quadratic() * v.x0)) / v.j_opt;
+    y[k] = (v.j_opt - v.x0.dot(basis.quadratic() * v.x0)) / v.j_opt;
   }
   Eigen::VectorXd scale = a.colwise().norm().transpose();
   for (int j = 0; j < num_hidden; ++j) {
@@ -104,7 +112,7 @@ BasisFitReport FitBasisToOptimum(const ValueModel& model, const VerificationRepo
   const Eigen::VectorXd& s = svd.singularValues();
   const Eigen::MatrixXd& u = svd.matrixU();
   if (!(s.size() > 0 && s[0] > 0) || !u.allFinite()) {
-    out.message = "the basis fit: the features vanish at the fitted starts";
+    out.message = "the features vanish at the fitted starts";
     return out;
   }
   const Eigen::VectorXd uty = u.transpose() * y;
@@ -128,24 +136,68 @@ BasisFitReport FitBasisToOptimum(const ValueModel& model, const VerificationRepo
   const Eigen::VectorXd coefficients =
       svd.matrixV() *
       s.cwiseQuotient((s.cwiseAbs2().array() + d).matrix()).cwiseProduct(uty);
-  ValueModel refit = model;
+  ValueModel refit = basis;
   *refit.mutable_beta() = coefficients.cwiseQuotient(scale);
   if (!refit.beta().allFinite()) {
-    out.message = "the basis fit: the refitted weights are not finite";
+    out.message = "the refitted weights are not finite";
     return out;
   }
-  auto errors = [](const ValueModel& m, const std::vector<const StartVerification*>& starts,
-                   double* median, double* max) {
-    std::vector<double> e;
-    for (const StartVerification* v : starts) {
-      e.push_back(std::abs(m.Value(v->x0.data()) - v->j_opt) / v->j_opt);
-    }
-    *median = internal::Median(e);
-    *max = MaxOrNaN(e);
-  };
-  errors(refit, fitted, &out.fitted_median, &out.fitted_max);
-  errors(refit, held_out, &out.held_out_median, &out.held_out_max);
-  errors(model, held_out, &out.model_median, &out.model_max);
+  RelativeErrors(refit, fitted, &out.fitted_median, &out.fitted_max);
+  RelativeErrors(refit, held_out, &out.held_out_median, &out.held_out_max);
+  out.success = true;
+  return out;
+}
+
+}  // namespace
+
+BasisFitReport FitBasisToOptimum(const ValueModel& model, const VerificationReport& report,
+                                 const BasisFitOptions& options) {
+  BasisFitReport out;
+  if (!options.IsValid(&out.message)) return out;
+  if (!options.sizes.empty() && options.lower.size() != model.num_states()) {
+    out.message = "sizes: the domain has " + std::to_string(options.lower.size()) +
+                  " states, the model " + std::to_string(model.num_states());
+    return out;
+  }
+  StartList usable, fitted, held_out;
+  for (const StartVerification& v : report.starts) {
+    // x0 = 0 is exact by construction and has no relative error (as in the summary).
+    if (v.optimizer_success && v.optimizer_converged && v.j_opt > 0) usable.push_back(&v);
+  }
+  // Every holdout_every-th of a seeded permutation, in start order within each set. The swaps
+  // use the engine's output alone, which the standard fixes (its distributions it does not).
+  std::vector<int> order(usable.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::mt19937_64 random(options.seed);
+  for (size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[random() % i]);
+  std::vector<bool> held(usable.size(), false);
+  for (size_t r = 0; r < order.size(); ++r) {
+    held[order[r]] = r % options.holdout_every == static_cast<size_t>(options.holdout_every - 1);
+  }
+  for (size_t k = 0; k < usable.size(); ++k) (held[k] ? held_out : fitted).push_back(usable[k]);
+  out.fitted = static_cast<int>(fitted.size());
+  out.held_out = static_cast<int>(held_out.size());
+  if (held_out.empty() || out.fitted < 2) {
+    out.message = "the basis fit needs at least " + std::to_string(options.holdout_every) +
+                  " verified starts (every " + std::to_string(options.holdout_every) +
+                  "th is held out), got " + std::to_string(out.fitted + out.held_out);
+    return out;
+  }
+  out.refit = Refit(model, fitted, held_out);
+  if (!out.refit.success) {
+    out.message = "the basis fit: " + out.refit.message;
+    return out;
+  }
+  RelativeErrors(model, held_out, &out.model_median, &out.model_max);
+  const Eigen::VectorXd input_scale = internal::InputScale(options.lower, options.upper);
+  for (int size : options.sizes) {
+    ValueModelOptions drawn = model.options();
+    drawn.num_hidden = size;
+    drawn.seed = DeriveSeed(options.seed, 1000 + static_cast<uint64_t>(size));
+    ValueModel fresh(drawn, input_scale);
+    fresh.set_quadratic(model.quadratic());
+    out.sizes.push_back(Refit(fresh, fitted, held_out));
+  }
   out.success = true;
   return out;
 }

@@ -758,6 +758,29 @@ TEST_F(DriverTest, DriverEvaluatesAndVerifiesItsSavedModel) {
   EXPECT_EQ(fit["held_out"], 2);
   EXPECT_LE(fit["model_max"].get<double>(), 1e-6);
   EXPECT_TRUE(std::isfinite(fit["held_out_max"].get<double>()));
+  EXPECT_FALSE(fit.contains("sizes"));
+  // --basis_sizes adds fresh bases on the same split, and is checked before any work.
+  r = Run(XTFC_VERIFY, "--model=" + model.string() +
+                           " --num_starts=8 --basis_fit --basis_sizes=3,5 --output_dir=" +
+                           (dir_ / "sizes").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("  5 fresh"), std::string::npos) << r.out;
+  const nlohmann::json sized =
+      nlohmann::json::parse(Slurp(dir_ / "sizes" / "verification.json"))["basis_fit"];
+  ASSERT_EQ(sized["sizes"].size(), 2u) << sized.dump();
+  EXPECT_EQ(sized["sizes"][1]["num_hidden"], 5);
+  EXPECT_TRUE(std::isfinite(sized["sizes"][0]["held_out_max"].get<double>())) << sized.dump();
+  EXPECT_EQ(sized["held_out_max"], fit["held_out_max"]);
+  for (const std::string& bad : {"0", "2.5", "3,", "x", "10001"}) {
+    r = Run(XTFC_VERIFY, "--model=" + model.string() + " --num_starts=8 --basis_fit "
+                         "--basis_sizes=" + bad + " --output_dir=" + (dir_ / "bad").string());
+    EXPECT_EQ(r.code, 1) << bad;
+    EXPECT_NE(r.err.find("--basis_sizes: "), std::string::npos) << bad << ": " << r.err;
+  }
+  r = Run(XTFC_VERIFY, "--model=" + model.string() + " --num_starts=8 --basis_sizes=3");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("--basis_sizes: needs --basis_fit"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(dir_ / "bad"));
   r = Run(XTFC_NONLINEAR, "--model=" + model.string() + " --verify_starts=8 --basis_fit");
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_NE(r.out.find("refit, held out"), std::string::npos) << r.out;

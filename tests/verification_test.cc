@@ -150,10 +150,12 @@ TEST(FitBasisToOptimum, FindsAValueTheBasisHolds) {
   ASSERT_TRUE(fit.success) << fit.message;
   EXPECT_EQ(fit.fitted + fit.held_out, 200);
   EXPECT_EQ(fit.held_out, 50);
-  EXPECT_LE(fit.fitted_max, 1e-6);
-  EXPECT_LE(fit.held_out_max, 1e-6);
+  EXPECT_LE(fit.refit.fitted_max, 1e-6);
+  EXPECT_LE(fit.refit.held_out_max, 1e-6);
   EXPECT_GE(fit.model_median, 1e-3);
-  EXPECT_GT(fit.damping, 0);
+  EXPECT_GT(fit.refit.damping, 0);
+  EXPECT_EQ(fit.refit.num_hidden, 40);
+  EXPECT_TRUE(fit.sizes.empty());
 }
 
 // Where J_opt is not in the span (a ripple far finer than the features) the refit is no better
@@ -168,8 +170,8 @@ TEST(FitBasisToOptimum, DoesNotFitWhatTheBasisCannotHold) {
   }
   const BasisFitReport fit = FitBasisToOptimum(trained, report);
   ASSERT_TRUE(fit.success) << fit.message;
-  EXPECT_GE(fit.held_out_median, 1e-3);
-  EXPECT_LE(fit.held_out_max, 0.03);
+  EXPECT_GE(fit.refit.held_out_median, 1e-3);
+  EXPECT_LE(fit.refit.held_out_max, 0.03);
 }
 
 // The held-out starts are a seeded draw: the same seed gives the same fit; unverified starts and
@@ -189,7 +191,7 @@ TEST(FitBasisToOptimum, SplitsBySeedAndUsesVerifiedStartsOnly) {
   ASSERT_TRUE(a.success) << a.message;
   EXPECT_EQ(a.fitted + a.held_out, 39);
   EXPECT_EQ(a.held_out, 9);
-  EXPECT_EQ(a.held_out_max, b.held_out_max);
+  EXPECT_EQ(a.refit.held_out_max, b.refit.held_out_max);
   EXPECT_EQ(a.model_median, b.model_median);
   options.seed = 2;
   const BasisFitReport c = FitBasisToOptimum(trained, report, options);
@@ -202,6 +204,60 @@ TEST(FitBasisToOptimum, SplitsBySeedAndUsesVerifiedStartsOnly) {
   EXPECT_NE(few.message.find("at least 4"), std::string::npos) << few.message;
   options.holdout_every = 1;
   EXPECT_FALSE(FitBasisToOptimum(trained, report, options).success);
+}
+
+// Fresh bases of other sizes, refitted on the same split: a smooth non-quadratic J_opt that 10
+// features hold loosely, 80 closely, at starts none of them saw; the same seed draws the same
+// bases; bad sizes or a missing domain are reasons.
+TEST(FitBasisToOptimum, RefitsFreshBasesOfOtherSizes) {
+  const ValueModel trained = FeatureModel(0.0, 5);  // V = x^T x
+  const PointMatrix starts =
+      SpreadPoints(Eigen::Vector2d(-1, -1), Eigen::Vector2d(1, 1), 400, 4);
+  VerificationReport report = ReportOf(trained, trained, starts);
+  for (StartVerification& v : report.starts) {
+    // x^T x at the origin, as the features' pinned Hessian has it.
+    v.j_opt *= 1 + 0.5 * (1 - std::cos(1.3 * v.x0[0] + 0.7 * v.x0[1])) +
+               0.3 * std::sin(2 * v.x0[1]);
+    v.value_error = std::abs(v.value - v.j_opt) / v.j_opt;
+  }
+  BasisFitOptions options;
+  options.seed = 3;
+  options.sizes = {10, 80};
+  options.lower = Eigen::Vector2d(-1, -1);
+  options.upper = Eigen::Vector2d(1, 1);
+  const BasisFitReport fit = FitBasisToOptimum(trained, report, options);
+  ASSERT_TRUE(fit.success) << fit.message;
+  ASSERT_EQ(fit.sizes.size(), 2u);
+  for (const BasisRefit& size : fit.sizes) ASSERT_TRUE(size.success) << size.message;
+  EXPECT_EQ(fit.sizes[0].num_hidden, 10);
+  EXPECT_EQ(fit.sizes[1].num_hidden, 80);
+  // The model's own 40 features sit between the two.
+  EXPECT_LT(fit.sizes[1].held_out_max, fit.refit.held_out_max);
+  EXPECT_LT(fit.refit.held_out_max, fit.sizes[0].held_out_max);
+  EXPECT_LT(fit.sizes[1].held_out_max, 0.1 * fit.sizes[0].held_out_max);
+  EXPECT_LE(fit.sizes[1].held_out_median, 1e-5);
+  const BasisFitReport again = FitBasisToOptimum(trained, report, options);
+  EXPECT_EQ(again.sizes[1].held_out_max, fit.sizes[1].held_out_max);
+  // The size list does not change the model's own refit.
+  BasisFitOptions own = options;
+  own.sizes.clear();
+  EXPECT_EQ(FitBasisToOptimum(trained, report, own).refit.held_out_max, fit.refit.held_out_max);
+
+  BasisFitOptions bad = options;
+  bad.sizes = {0};
+  EXPECT_FALSE(FitBasisToOptimum(trained, report, bad).success);
+  bad.sizes = {kMaxBasisSize + 1};
+  EXPECT_NE(FitBasisToOptimum(trained, report, bad).message.find("sizes must be in"),
+            std::string::npos);
+  bad = options;
+  bad.upper = bad.lower;
+  EXPECT_NE(FitBasisToOptimum(trained, report, bad).message.find("the model's domain"),
+            std::string::npos);
+  bad = options;
+  bad.lower = bad.upper = Eigen::Vector3d(1, 1, 1);
+  bad.lower *= -1;
+  EXPECT_NE(FitBasisToOptimum(trained, report, bad).message.find("the domain has 3 states"),
+            std::string::npos);
 }
 
 TEST(VerificationOptions, RejectsBadValues) {

@@ -349,9 +349,12 @@ bool VerificationFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& 
 // reason otherwise.
 bool BasisFitFromFlags(int64_t starts, std::string* error);
 // With --basis_fit, the model's features refitted to the report's J_opt (FitBasisToOptimum, its
-// held-out starts drawn from --seed); nothing without it or without starts.
+// held-out starts drawn from --seed), and with --basis_sizes fresh bases drawn over the model's
+// domain lower..upper; nothing without it or without starts.
 std::optional<BasisFitReport> BasisFitIfAsked(const ValueModel& model,
-                                              const VerificationReport& report);
+                                              const VerificationReport& report,
+                                              const Eigen::VectorXd& lower,
+                                              const Eigen::VectorXd& upper);
 // --x0 (default 0.9 times the domain's upper corner) and --mc_trajectories seeded uniform
 // starts in the domain.
 bool StartsFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
@@ -410,7 +413,8 @@ int Run(const std::string& name, const Problem& problem) {
   assess.verify_starts = record.verify_starts;
   assess.verification = record.verify_options;
   record.assessment = Assess(problem, record.model, assess, &record.summary.lqr);
-  record.basis_fit = BasisFitIfAsked(record.model, record.assessment.verification);
+  record.basis_fit = BasisFitIfAsked(record.model, record.assessment.verification,
+                                     problem.domain.lower, problem.domain.upper);
   return Report(record);
 }
 
@@ -419,11 +423,12 @@ int Run(const std::string& name, const Problem& problem) {
 // --output_dir, and its exit code: kSolveFailed where the optimiser failed at some start,
 // kClosedLoopContradicts where V is off the optimum (median over --cost_gap_tolerance) or the
 // learned closed loop does worse than the limited LQR somewhere, else kSuccess.
-// With --basis_fit and a model, it also refits the model's features to J_opt (FitBasisToOptimum)
-// and reports that on stdout and in verification.json under basis_fit; the exit code is unchanged.
+// With --basis_fit and a saved model, it also refits the model's features (and --basis_sizes'
+// fresh bases) to J_opt (FitBasisToOptimum) and reports that on stdout and in verification.json
+// under basis_fit; the exit code is unchanged.
 int ReportVerification(const std::string& title, const VerificationReport& report,
                        const VerificationOptions& options, int num_states,
-                       const ValueModel* model = nullptr);
+                       const SavedModel* saved = nullptr);
 
 // --model, --points and --out: a saved model and what to do with it (Main, xtfc_eval).
 struct SavedModelFlags {
@@ -711,7 +716,7 @@ int Main(int argc, char** argv, ProblemCli<Problem> cli = {}) {
   if (!PrepareOutputs(&error)) return Fail(error);
   WarnOutsideTrainingBox(saved, starts);
   const VerificationReport report = Verify(problem, saved.model, starts, options);
-  return ReportVerification(cli.name, report, options, Problem::kNumStates, &saved.model);
+  return ReportVerification(cli.name, report, options, Problem::kNumStates, &saved);
 }
 
 }  // namespace xtfc::cli

@@ -118,18 +118,29 @@ struct VerificationReport {
 // more or steeper features (not more training) would move it; errors well below say that the
 // training does. The refit sees only the starts, fewer than the HJB's collocation points, so its
 // held-out error bounds the basis' own from above.
+//
+// Beside the model's own features, fresh bases of other sizes can be refitted on the same split
+// (sizes): N features drawn as the model's were (its activation, slope, weight and bias scales,
+// origin constraint and quadratic part, over the box lower..upper its features were drawn for)
+// from a seed derived from seed and N. Their held-out errors against N say how large a basis V
+// needs before any training is paid for; each is data-limited once N nears the fitted starts.
+// The largest fresh basis: its fitted rows are one dense matrix, starts x neurons.
+constexpr int kMaxBasisSize = 10000;
+
 struct BasisFitOptions {
   int holdout_every = 4;  // one start in holdout_every is held out
   uint64_t seed = 0;
+  std::vector<int> sizes;  // fresh bases to refit, in neurons; none by default
+  Eigen::VectorXd lower, upper;  // the model's domain; needed with sizes
 
   bool IsValid(std::string* error) const;
 };
 
-struct BasisFitReport {
+// One basis refitted to J_opt (the model's own, or a fresh one of num_hidden neurons).
+struct BasisRefit {
+  int num_hidden = 0;
   bool success = false;
   std::string message;  // why not, when not
-  int fitted = 0;
-  int held_out = 0;
   // The damping chosen, relative to the largest squared singular value of the fitted rows
   // (columns scaled to unit norm), from the powers of ten 1e-28 .. 1.
   double damping = kNaN;
@@ -138,9 +149,19 @@ struct BasisFitReport {
   double fitted_max = kNaN;
   double held_out_median = kNaN;
   double held_out_max = kNaN;
+};
+
+struct BasisFitReport {
+  bool success = false;
+  std::string message;  // why not, when not
+  int fitted = 0;
+  int held_out = 0;
+  BasisRefit refit;  // the model's own features
   // The trained model's own errors on the same held-out starts.
   double model_median = kNaN;
   double model_max = kNaN;
+  // The fresh bases of BasisFitOptions::sizes, in its order, on the same split.
+  std::vector<BasisRefit> sizes;
 };
 
 BasisFitReport FitBasisToOptimum(const ValueModel& model, const VerificationReport& report,
