@@ -32,6 +32,7 @@ DEFINE_double(tolerance, xtfc::TrajectoryOptimizerOptions().tolerance,
 DECLARE_string(output_dir);
 DECLARE_uint64(seed);
 DECLARE_double(cost_gap_tolerance);
+DECLARE_bool(verify_learned_guess);
 
 namespace xtfc::cli {
 namespace {
@@ -56,6 +57,7 @@ int VerifyModel(const Problem& problem, const SavedModel& saved) {
   VerificationOptions options;
   options.num_threads = FLAGS_threads;
   options.optimizer.tolerance = FLAGS_tolerance;
+  options.learned_guess = FLAGS_verify_learned_guess;
   if (!options.IsValid(&error)) {
     return Fail((error.rfind("num_threads", 0) == 0 ? "--threads: " : "--tolerance: ") + error);
   }

@@ -164,6 +164,10 @@ DEFINE_int32(rollout_threads, kDefaults.rollouts.num_threads,
 DEFINE_int32(verify_starts, 0, "Starts spread over the domain, corners first, at which V and the "
                                "closed loop are checked against trajectory optimisation (0: off).");
 DEFINE_int32(verify_threads, 2, "Threads for --verify_starts (results do not depend on it).");
+DEFINE_bool(verify_learned_guess, xtfc::VerificationOptions().learned_guess,
+            "Verification (--verify_starts, xtfc_verify): run the optimiser again from the "
+            "learned closed loop at every start and keep the lower optimum (false: only where "
+            "that loop costs less than J_opt; about half the time).");
 DEFINE_double(verify_tolerance, xtfc::TrajectoryOptimizerOptions().tolerance,
               "Relative change of the optimal cost at which the verifier's mesh refinement and "
               "horizon doubling stop.");
@@ -1185,7 +1189,8 @@ SavedModelFlags GetSavedModelFlags() {
 bool RejectTrainingFlags(std::string* error) {
   static const char* const kOnSavedModels[] = {
       "model",         "points",         "out",           "output_dir",     "seed",
-      "verify_starts", "verify_threads", "verify_tolerance", "fit_tolerance", "cost_gap_tolerance",
+      "verify_starts", "verify_threads", "verify_tolerance", "verify_learned_guess",
+      "fit_tolerance", "cost_gap_tolerance",
       "export_c",      "prefix",         "input_matrix",  "basis_fit",     "basis_sizes",
       "save_model"};  // --save_model has its own message (Main)
   const std::vector<std::string> shared = SharedProblemParameters();
@@ -1654,6 +1659,7 @@ bool VerificationFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& 
   }
   options->num_threads = FLAGS_verify_threads;
   options->optimizer.tolerance = FLAGS_verify_tolerance;
+  options->learned_guess = FLAGS_verify_learned_guess;
   std::string reason;
   if (!options->IsValid(&reason)) {
     // The library names its options; these are the flags that set them.

@@ -104,6 +104,44 @@ TEST(Verify, SummaryCountsFailuresAndKeepsNaN) {
   EXPECT_TRUE(std::isnan(s.max_value_error));
 }
 
+// Detumbling with Q = diag(1, 2, 3) has a Maxwell set: at this start two families of optimal
+// trajectories nearly tie, and the optimiser's LQR guess converges (mesh and horizon) to the
+// higher one, 1.3e-3 above the other. The learned closed loop's trajectory leads to the lower;
+// Verify must keep it, and without the second guess (learned_guess = false) it does not, as the
+// learned loop costs more than either optimum here.
+TEST(Verify, FindsTheLowerOptimumNearAMaxwellSet) {
+  Detumbling problem;
+  problem.state_weight = Eigen::Vector3d(1, 2, 3);
+  problem.domain.lower = -Eigen::Vector3d::Ones();
+  problem.domain.upper = Eigen::Vector3d::Ones();
+  SolverOptions options;
+  options.model.num_hidden = 300;
+  options.model.weight_scale = 2;
+  options.num_points = 3000;
+  options.residual_weighting = ResidualWeighting::kRelative;
+  options.ceres.linear_solver_type = ceres::CGNR;
+  options.region.type = TrainingRegion::kDomain;
+  options.rollouts.starts = 0;
+  ValueModel model;
+  SolverSummary summary;
+  ASSERT_TRUE(Solve(problem, options, &model, &summary)) << summary.message;
+  PointMatrix start(1, 3);
+  start << -0.72, 0.9375, 0.9728;
+  VerificationOptions verify;
+  verify.optimizer.tolerance = 1e-5;  // far below the gap between the two optima
+  verify.learned_guess = false;
+  const StartVerification one = Verify(problem, model, start, verify).starts[0];
+  ASSERT_TRUE(one.optimizer_success && one.optimizer_converged) << one.optimizer_message;
+  EXPECT_FALSE(one.reoptimized);
+  EXPECT_GT(one.j_learned, one.j_opt);
+  verify.learned_guess = true;
+  const StartVerification both = Verify(problem, model, start, verify).starts[0];
+  ASSERT_TRUE(both.optimizer_success && both.optimizer_converged) << both.optimizer_message;
+  EXPECT_TRUE(both.reoptimized);
+  EXPECT_LT(both.j_opt, one.j_opt * (1 - 1e-3));
+  EXPECT_EQ(both.j_learned, one.j_learned);
+}
+
 // A verification report whose J_opt at each start is truth's V (the optimiser's part is not
 // under test here), with the trained model's V beside it.
 VerificationReport ReportOf(const ValueModel& truth, const ValueModel& model,

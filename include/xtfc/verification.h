@@ -11,9 +11,9 @@
 // by RK4 on the optimiser's final mesh, each interval cut into `substeps`, over twice its
 // horizon, plus x(T)^T P x(T) for the tail; halving the substeps estimates their error.
 //
-// The optimum is local. Where the learned closed loop costs less than J_opt, the optimiser is
-// run again from that trajectory and the better optimum kept (`reoptimized`); the value function
-// is then only a start guess, never part of the optimum.
+// The optimum is local. The optimiser runs again from the learned closed loop's trajectory and
+// the better optimum is kept (`reoptimized`); the value function is then only a start guess,
+// never part of the optimum.
 //
 //   xtfc::PointMatrix starts = xtfc::SpreadPoints(lower, upper, 44, seed);  // corners first
 //   xtfc::VerificationReport report = xtfc::Verify(problem, model, starts, options);
@@ -52,6 +52,11 @@ struct VerificationOptions {
   double convergence_ratio = 1e-6;
   // Starts verified at once (each start is independent; results do not depend on it).
   int num_threads = 1;
+  // Run the optimiser a second time from the learned closed loop at every start, and keep the
+  // lower optimum (false: only where that loop costs less than J_opt). It catches local optima
+  // near a Maxwell set (README, "Does the basis or the training limit V?"), for about twice the
+  // optimiser's time.
+  bool learned_guess = true;
 
   bool IsValid(std::string* error) const;
 };
@@ -67,7 +72,7 @@ struct StartVerification {
   double j_opt_error = kNaN;  // the optimiser's own error estimate
   double horizon = kNaN;
   int intervals = 0;
-  bool reoptimized = false;  // the learned closed loop found a better local optimum
+  bool reoptimized = false;  // the learned closed loop's guess found a lower local optimum
   double value = kNaN;       // V(x0)
   double value_error = kNaN;  // |V - J_opt| / J_opt
   double j_learned = kNaN;
@@ -257,15 +262,21 @@ StartVerification VerifyStart(const Problem& problem, const Policy<Problem>& pol
     const std::vector<double> mesh = ExtendMesh(opt.t, 2 * opt.horizon);
     RealisedCost learned_cost = ClosedLoopCost(problem, learned, lqr, mesh, options.substeps, x0,
                                                options.convergence_ratio, bound);
-    // Beating the optimum by more than its own error bar means the optimiser sits in a local
-    // minimum the learned closed loop avoids.
-    if (learned_cost.finite &&
-        learned_cost.cost < opt.cost - 2 * opt.error_estimate - kCostTieTolerance * opt.cost) {
+    // Near a Maxwell set (two optimal trajectories of equal cost) the LQR guess can lead to the
+    // other family's local optimum, converged in mesh and horizon and still above V*; the
+    // learned closed loop, whose cost may be higher than both, often leads to the right one.
+    // So the optimiser runs again from it, always (options.learned_guess) or where it beats
+    // J_opt by more than J_opt's own error bar; a lower optimum is kept beyond that bar.
+    const bool cheaper =
+        learned_cost.finite &&
+        learned_cost.cost < opt.cost - 2 * opt.error_estimate - kCostTieTolerance * opt.cost;
+    if (cheaper || (options.learned_guess && learned_cost.finite)) {
       const TrajectoryGuess guess =
           GuessFrom(SimulateOnMesh(problem, learned, x0, opt.t, options.substeps, bound));
       TrajectoryOptimum better =
           OptimizeTrajectory(problem, x0, options.optimizer, &guess, &lqr);
-      if (better.success && better.cost < opt.cost) {
+      const double bar = cheaper ? 0 : 2 * opt.error_estimate + kCostTieTolerance * opt.cost;
+      if (better.success && better.cost < opt.cost - bar) {
         opt = std::move(better);
         out.reoptimized = true;
       }
