@@ -671,6 +671,7 @@ nlohmann::json VerificationJson(const VerificationReport& report,
           {"learned_not_converged", f.learned_not_converged},
           {"max_j_opt_error", NumberOrNull(true, f.max_j_opt_error)},
           {"tolerance", options.optimizer.tolerance},
+          {"learned_guess", options.learned_guess},
           {"seconds", f.seconds}};
 }
 

@@ -745,6 +745,14 @@ TEST_F(DriverTest, DriverEvaluatesAndVerifiesItsSavedModel) {
   EXPECT_EQ(j["verified"], 4);
   EXPECT_LE(j["max_value_error"].get<double>(), 1e-6);
   EXPECT_FALSE(j.contains("basis_fit"));
+  EXPECT_EQ(j["learned_guess"], true);
+  r = Run(XTFC_VERIFY, "--model=" + model.string() + " --num_starts=4 --verify_learned_guess=false"
+                       " --output_dir=" + (dir_ / "one_guess").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json one =
+      nlohmann::json::parse(Slurp(dir_ / "one_guess" / "verification.json"));
+  EXPECT_EQ(one["learned_guess"], false);
+  EXPECT_LE(one["max_value_error"].get<double>(), 1e-6);
 
   // --basis_fit refits the saved model's features to the verified J_opt, through the driver and
   // xtfc_verify alike, and refuses what cannot hold out a start.

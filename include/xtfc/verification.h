@@ -54,8 +54,8 @@ struct VerificationOptions {
   int num_threads = 1;
   // Run the optimiser a second time from the learned closed loop at every start, and keep the
   // lower optimum (false: only where that loop costs less than J_opt). It catches local optima
-  // near a Maxwell set (README, "Does the basis or the training limit V?"), for about twice the
-  // optimiser's time.
+  // near a Maxwell set (README, "The optimum is local: a Maxwell set"), for a second solve per
+  // start.
   bool learned_guess = true;
 
   bool IsValid(std::string* error) const;
