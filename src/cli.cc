@@ -167,7 +167,7 @@ DEFINE_int32(verify_threads, 2, "Threads for --verify_starts (results do not dep
 DEFINE_bool(verify_learned_guess, xtfc::VerificationOptions().learned_guess,
             "Verification (--verify_starts, xtfc_verify): run the optimiser again from the "
             "learned closed loop at every start and keep the lower optimum (false: only where "
-            "that loop costs less than J_opt; about half the time).");
+            "that loop costs less than J_opt: about half the verifier's time).");
 DEFINE_double(verify_tolerance, xtfc::TrajectoryOptimizerOptions().tolerance,
               "Relative change of the optimal cost at which the verifier's mesh refinement and "
               "horizon doubling stop.");
