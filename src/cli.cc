@@ -661,6 +661,7 @@ nlohmann::json VerificationJson(const VerificationReport& report,
           {"verified", f.verified},
           {"optimizer_failures", f.optimizer_failures},
           {"reoptimized", f.reoptimized},
+          {"two_optima", f.two_optima},
           {"median_value_error", NumberOrNull(true, f.median_value_error)},
           {"max_value_error", NumberOrNull(true, f.max_value_error)},
           {"median_learned_gap", NumberOrNull(true, f.median_learned_gap)},
@@ -954,6 +955,10 @@ std::string VerificationStatistics(const VerificationSummary& f) {
       << "  (J - J_opt)/J_opt  median " << f.median_learned_gap << ", max " << f.max_learned_gap
       << " (limited LQR: median " << f.median_lqr_gap << ", max " << f.max_lqr_gap << ")\n"
       << "  worse than LQR     " << f.learned_worse_than_lqr << " starts\n";
+  if (f.two_optima > 0) {
+    out << "  two optima         " << f.two_optima
+        << " starts (two trajectory families: V* may have a kink near them)\n";
+  }
   return out.str();
 }
 
@@ -962,7 +967,8 @@ std::string VerificationCsv(const VerificationReport& report, int num_states) {
   out << std::setprecision(12) << "id";
   for (int i = 0; i < num_states; ++i) out << ",x" << i + 1;
   out << ",j_opt,j_opt_error,optimizer_converged,horizon,intervals,value,value_error,j_learned,"
-         "learned_gap,learned_converged,j_lqr,lqr_gap,lqr_converged,reoptimized,seconds\n";
+         "learned_gap,learned_converged,j_lqr,lqr_gap,lqr_converged,reoptimized,other_optimum,"
+         "seconds\n";
   auto number = [&](double value) {
     if (std::isfinite(value)) out << value;
     else if (std::isinf(value)) out << (value > 0 ? "inf" : "-inf");
@@ -987,7 +993,9 @@ std::string VerificationCsv(const VerificationReport& report, int num_states) {
       out << ",";
       number(value);
     }
-    out << "," << v.lqr_converged << "," << v.reoptimized << "," << v.seconds << "\n";
+    out << "," << v.lqr_converged << "," << v.reoptimized << ",";
+    number(v.other_optimum);
+    out << "," << v.seconds << "\n";
   }
   return out.str();
 }

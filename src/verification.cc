@@ -216,6 +216,7 @@ VerificationSummary Summarize(const std::vector<StartVerification>& starts) {
     }
     ++s.verified;
     s.reoptimized += v.reoptimized;
+    s.two_optima += !std::isnan(v.other_optimum);
     // x0 = 0 has J_opt = 0 and no relative error; it is right by construction (V(0) = 0).
     if (!(v.j_opt > 0)) continue;
     max_error = std::max(max_error, v.j_opt_error / v.j_opt);

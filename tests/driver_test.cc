@@ -746,6 +746,7 @@ TEST_F(DriverTest, DriverEvaluatesAndVerifiesItsSavedModel) {
   EXPECT_LE(j["max_value_error"].get<double>(), 1e-6);
   EXPECT_FALSE(j.contains("basis_fit"));
   EXPECT_EQ(j["learned_guess"], true);
+  EXPECT_EQ(j["two_optima"], 0);
   r = Run(XTFC_VERIFY, "--model=" + model.string() + " --num_starts=4 --verify_learned_guess=false"
                        " --output_dir=" + (dir_ / "one_guess").string());
   ASSERT_EQ(r.code, 0) << r.err;

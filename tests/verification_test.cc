@@ -38,6 +38,9 @@ TEST(Verify, ExactModelVerifies) {
   EXPECT_LE(std::abs(s.max_lqr_gap), 1e-6);
   EXPECT_EQ(s.learned_worse_than_lqr, 0);
   EXPECT_EQ(s.learned_not_converged, 0);
+  // One optimum (a convex problem): both solves agree.
+  EXPECT_EQ(s.two_optima, 0);
+  EXPECT_EQ(s.reoptimized, 0);
   for (const StartVerification& v : report.starts) {
     EXPECT_TRUE(v.optimizer_converged);
     EXPECT_TRUE(v.learned_converged);
@@ -133,6 +136,7 @@ TEST(Verify, FindsTheLowerOptimumNearAMaxwellSet) {
   const StartVerification one = Verify(problem, model, start, verify).starts[0];
   ASSERT_TRUE(one.optimizer_success && one.optimizer_converged) << one.optimizer_message;
   EXPECT_FALSE(one.reoptimized);
+  EXPECT_TRUE(std::isnan(one.other_optimum));
   EXPECT_GT(one.j_learned, one.j_opt);
   verify.learned_guess = true;
   const StartVerification both = Verify(problem, model, start, verify).starts[0];
@@ -140,6 +144,9 @@ TEST(Verify, FindsTheLowerOptimumNearAMaxwellSet) {
   EXPECT_TRUE(both.reoptimized);
   EXPECT_LT(both.j_opt, one.j_opt * (1 - 1e-3));
   EXPECT_EQ(both.j_learned, one.j_learned);
+  // Both optima are reported: the higher one as the other.
+  EXPECT_NEAR(both.other_optimum, one.j_opt, 1e-6 * one.j_opt);
+  EXPECT_EQ(internal::Summarize({both, one}).two_optima, 1);
 }
 
 // A verification report whose J_opt at each start is truth's V (the optimiser's part is not

@@ -73,6 +73,10 @@ struct StartVerification {
   double horizon = kNaN;
   int intervals = 0;
   bool reoptimized = false;  // the learned closed loop's guess found a lower local optimum
+  // The other local optimum's cost where the two solves (LQR guess, learned loop's guess) both
+  // converged to costs further apart than twice J_opt's error bar: evidence of a Maxwell set
+  // (two optimal trajectory families, V* kinked) near x0. NaN where they agree or one failed.
+  double other_optimum = kNaN;
   double value = kNaN;       // V(x0)
   double value_error = kNaN;  // |V - J_opt| / J_opt
   double j_learned = kNaN;
@@ -90,6 +94,7 @@ struct VerificationSummary {
   int verified = 0;            // starts whose optimiser succeeded and converged
   int optimizer_failures = 0;  // starts whose optimiser failed or did not converge
   int reoptimized = 0;
+  int two_optima = 0;  // starts with an other_optimum
   double median_value_error = kNaN;
   double max_value_error = kNaN;
   double median_learned_gap = kNaN;
@@ -276,6 +281,12 @@ StartVerification VerifyStart(const Problem& problem, const Policy<Problem>& pol
       TrajectoryOptimum better =
           OptimizeTrajectory(problem, x0, options.optimizer, &guess, &lqr);
       const double bar = cheaper ? 0 : 2 * opt.error_estimate + kCostTieTolerance * opt.cost;
+      const double apart = 2 * std::max(opt.error_estimate, better.error_estimate) +
+                           kCostTieTolerance * opt.cost;
+      if (opt.converged && better.success && better.converged &&
+          std::abs(better.cost - opt.cost) > apart) {
+        out.other_optimum = std::max(better.cost, opt.cost);
+      }
       if (better.success && better.cost < opt.cost - bar) {
         opt = std::move(better);
         out.reoptimized = true;
