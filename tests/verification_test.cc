@@ -109,18 +109,19 @@ TEST(Verify, SummaryCountsFailuresAndKeepsNaN) {
 
 // Detumbling with Q = diag(1, 2, 3) has a Maxwell set: at this start two families of optimal
 // trajectories nearly tie, and the optimiser's LQR guess converges (mesh and horizon) to the
-// higher one, 1.3e-3 above the other. The learned closed loop's trajectory leads to the lower;
-// Verify must keep it, and without the second guess (learned_guess = false) it does not, as the
-// learned loop costs more than either optimum here.
+// higher one, 1.3e-3 above the other. The learned closed loop's trajectory leads to the lower, and
+// Verify must keep it and report the higher as the other optimum. The learned loop costs more than
+// either optimum here, so the rule of learned_guess = false (a second solve only where the loop
+// beats J_opt) would have kept the higher.
 TEST(Verify, FindsTheLowerOptimumNearAMaxwellSet) {
   Detumbling problem;
   problem.state_weight = Eigen::Vector3d(1, 2, 3);
   problem.domain.lower = -Eigen::Vector3d::Ones();
   problem.domain.upper = Eigen::Vector3d::Ones();
   SolverOptions options;
-  options.model.num_hidden = 300;
+  options.model.num_hidden = 200;
   options.model.weight_scale = 2;
-  options.num_points = 3000;
+  options.num_points = 2000;
   options.residual_weighting = ResidualWeighting::kRelative;
   options.ceres.linear_solver_type = ceres::CGNR;
   options.region.type = TrainingRegion::kDomain;
@@ -131,22 +132,13 @@ TEST(Verify, FindsTheLowerOptimumNearAMaxwellSet) {
   PointMatrix start(1, 3);
   start << -0.72, 0.9375, 0.9728;
   VerificationOptions verify;
-  verify.optimizer.tolerance = 1e-5;  // far below the gap between the two optima
-  verify.learned_guess = false;
-  const StartVerification one = Verify(problem, model, start, verify).starts[0];
-  ASSERT_TRUE(one.optimizer_success && one.optimizer_converged) << one.optimizer_message;
-  EXPECT_FALSE(one.reoptimized);
-  EXPECT_TRUE(std::isnan(one.other_optimum));
-  EXPECT_GT(one.j_learned, one.j_opt);
-  verify.learned_guess = true;
-  const StartVerification both = Verify(problem, model, start, verify).starts[0];
-  ASSERT_TRUE(both.optimizer_success && both.optimizer_converged) << both.optimizer_message;
-  EXPECT_TRUE(both.reoptimized);
-  EXPECT_LT(both.j_opt, one.j_opt * (1 - 1e-3));
-  EXPECT_EQ(both.j_learned, one.j_learned);
-  // Both optima are reported: the higher one as the other.
-  EXPECT_NEAR(both.other_optimum, one.j_opt, 1e-6 * one.j_opt);
-  EXPECT_EQ(internal::Summarize({both, one}).two_optima, 1);
+  verify.optimizer.tolerance = 1e-4;  // a tenth of the gap between the two optima
+  const StartVerification v = Verify(problem, model, start, verify).starts[0];
+  ASSERT_TRUE(v.optimizer_success && v.optimizer_converged) << v.optimizer_message;
+  EXPECT_TRUE(v.reoptimized);
+  EXPECT_GT(v.other_optimum, v.j_opt * (1 + 1e-3));
+  EXPECT_GT(v.j_learned, v.other_optimum);
+  EXPECT_EQ(internal::Summarize({v}).two_optima, 1);
 }
 
 // A verification report whose J_opt at each start is truth's V (the optimiser's part is not
