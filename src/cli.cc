@@ -576,11 +576,9 @@ namespace {
 bool BasisSizesFromFlags(std::vector<int>* sizes, std::string* error) {
   sizes->clear();
   if (FLAGS_basis_sizes.empty()) return true;
-  const std::string& text = FLAGS_basis_sizes;
-  const int count = static_cast<int>(std::count(text.begin(), text.end(), ',')) + 1;
   std::vector<double> values;
   std::string reason;
-  if (!ParseNumbers(text, count, &values, &reason)) {
+  if (!ParseList(FLAGS_basis_sizes, &values, &reason)) {
     *error = "--basis_sizes: " + reason;
     return false;
   }
