@@ -33,6 +33,7 @@ DECLARE_string(output_dir);
 DECLARE_uint64(seed);
 DECLARE_double(cost_gap_tolerance);
 DECLARE_bool(verify_learned_guess);
+DECLARE_int32(verify_neighbours);
 
 namespace xtfc::cli {
 namespace {
@@ -58,8 +59,12 @@ int VerifyModel(const Problem& problem, const SavedModel& saved) {
   options.num_threads = FLAGS_threads;
   options.optimizer.tolerance = FLAGS_tolerance;
   options.learned_guess = FLAGS_verify_learned_guess;
+  options.neighbours = FLAGS_verify_neighbours;
   if (!options.IsValid(&error)) {
-    return Fail((error.rfind("num_threads", 0) == 0 ? "--threads: " : "--tolerance: ") + error);
+    const char* flag = error.rfind("num_threads", 0) == 0  ? "--threads: "
+                       : error.rfind("neighbours", 0) == 0 ? "--verify_neighbours: "
+                                                           : "--tolerance: ";
+    return Fail(flag + error);
   }
   if (!(std::isfinite(FLAGS_cost_gap_tolerance) && FLAGS_cost_gap_tolerance > 0)) {
     return Fail("--cost_gap_tolerance: must be positive and finite");

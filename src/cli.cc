@@ -168,6 +168,10 @@ DEFINE_bool(verify_learned_guess, xtfc::VerificationOptions().learned_guess,
             "Verification (--verify_starts, xtfc_verify): run the optimiser again from the "
             "learned closed loop at every start and keep the lower optimum (false: only where "
             "that loop costs less than J_opt: about half the verifier's time).");
+DEFINE_int32(verify_neighbours, xtfc::VerificationOptions().neighbours,
+             "Verification (--verify_starts, xtfc_verify): after the first pass, solve each "
+             "start again from the optimal trajectories of its N nearest starts, in up to three "
+             "passes, and keep the lowest optimum (0: off; up to N solves per start and pass).");
 DEFINE_double(verify_tolerance, xtfc::TrajectoryOptimizerOptions().tolerance,
               "Relative change of the optimal cost at which the verifier's mesh refinement and "
               "horizon doubling stop.");
@@ -659,6 +663,7 @@ nlohmann::json VerificationJson(const VerificationReport& report,
           {"verified", f.verified},
           {"optimizer_failures", f.optimizer_failures},
           {"reoptimized", f.reoptimized},
+          {"continued", f.continued},
           {"two_optima", f.two_optima},
           {"median_value_error", NumberOrNull(true, f.median_value_error)},
           {"max_value_error", NumberOrNull(true, f.max_value_error)},
@@ -671,6 +676,7 @@ nlohmann::json VerificationJson(const VerificationReport& report,
           {"max_j_opt_error", NumberOrNull(true, f.max_j_opt_error)},
           {"tolerance", options.optimizer.tolerance},
           {"learned_guess", options.learned_guess},
+          {"neighbours", options.neighbours},
           {"seconds", f.seconds}};
 }
 
@@ -953,6 +959,10 @@ std::string VerificationStatistics(const VerificationSummary& f) {
       << "  (J - J_opt)/J_opt  median " << f.median_learned_gap << ", max " << f.max_learned_gap
       << " (limited LQR: median " << f.median_lqr_gap << ", max " << f.max_lqr_gap << ")\n"
       << "  worse than LQR     " << f.learned_worse_than_lqr << " starts\n";
+  if (f.continued > 0) {
+    out << "  continued          " << f.continued
+        << " starts (a neighbour's optimal trajectory led to a lower optimum)\n";
+  }
   if (f.two_optima > 0) {
     out << "  two optima         " << f.two_optima
         << " starts (two trajectory families: V* may have a kink near them)\n";
@@ -966,7 +976,7 @@ std::string VerificationCsv(const VerificationReport& report, int num_states) {
   for (int i = 0; i < num_states; ++i) out << ",x" << i + 1;
   out << ",j_opt,j_opt_error,optimizer_converged,horizon,intervals,value,value_error,j_learned,"
          "learned_gap,learned_converged,j_lqr,lqr_gap,lqr_converged,reoptimized,other_optimum,"
-         "seconds\n";
+         "continued,seconds\n";
   auto number = [&](double value) {
     if (std::isfinite(value)) out << value;
     else if (std::isinf(value)) out << (value > 0 ? "inf" : "-inf");
@@ -993,7 +1003,7 @@ std::string VerificationCsv(const VerificationReport& report, int num_states) {
     }
     out << "," << v.lqr_converged << "," << v.reoptimized << ",";
     number(v.other_optimum);
-    out << "," << v.seconds << "\n";
+    out << "," << v.continued << "," << v.seconds << "\n";
   }
   return out.str();
 }
@@ -1197,7 +1207,7 @@ bool RejectTrainingFlags(std::string* error) {
   static const char* const kOnSavedModels[] = {
       "model",         "points",         "out",           "output_dir",     "seed",
       "verify_starts", "verify_threads", "verify_tolerance", "verify_learned_guess",
-      "fit_tolerance", "cost_gap_tolerance",
+      "verify_neighbours", "fit_tolerance", "cost_gap_tolerance",
       "export_c",      "prefix",         "input_matrix",  "basis_fit",     "basis_sizes",
       "save_model"};  // --save_model has its own message (Main)
   const std::vector<std::string> shared = SharedProblemParameters();
@@ -1667,11 +1677,13 @@ bool VerificationFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& 
   options->num_threads = FLAGS_verify_threads;
   options->optimizer.tolerance = FLAGS_verify_tolerance;
   options->learned_guess = FLAGS_verify_learned_guess;
+  options->neighbours = FLAGS_verify_neighbours;
   std::string reason;
   if (!options->IsValid(&reason)) {
     // The library names its options; these are the flags that set them.
     if (reason.rfind("num_threads", 0) == 0) reason = "--verify_threads: " + reason;
     else if (reason.rfind("tolerance", 0) == 0) reason = "--verify_tolerance: " + reason;
+    else if (reason.rfind("neighbours", 0) == 0) reason = "--verify_neighbours: " + reason;
     *error = reason;
     return false;
   }

@@ -34,6 +34,10 @@ bool VerificationOptions::IsValid(std::string* error) const {
     out << "convergence_ratio must be in (0, 1), got " << convergence_ratio;
   } else if (num_threads < 1 || num_threads > 1024) {
     out << "num_threads must be in [1, 1024], got " << num_threads;
+  } else if (neighbours < 0 || neighbours > 100) {
+    out << "neighbours must be in [0, 100], got " << neighbours;
+  } else if (continuation_passes < 1 || continuation_passes > 100) {
+    out << "continuation_passes must be in [1, 100], got " << continuation_passes;
   } else {
     return true;
   }
@@ -216,6 +220,7 @@ VerificationSummary Summarize(const std::vector<StartVerification>& starts) {
     }
     ++s.verified;
     s.reoptimized += v.reoptimized;
+    s.continued += v.continued;
     s.two_optima += !std::isnan(v.other_optimum);
     // x0 = 0 has J_opt = 0 and no relative error; it is right by construction (V(0) = 0).
     if (!(v.j_opt > 0)) continue;
@@ -236,6 +241,39 @@ VerificationSummary Summarize(const std::vector<StartVerification>& starts) {
   s.max_lqr_gap = MaxOrNaN(lqr);
   s.max_j_opt_error = s.verified > 0 ? max_error : kNaN;
   return s;
+}
+
+TrajectoryGuess ThinnedGuess(const TrajectoryOptimum& opt, int n, int m) {
+  TrajectoryGuess guess;
+  const int nodes = static_cast<int>(opt.t.size());
+  if (nodes < 2) return guess;
+  const int stride = (nodes - 1 + kGuessIntervals - 1) / kGuessIntervals;
+  for (int k = 0;; k = std::min(k + stride, nodes - 1)) {
+    guess.t.push_back(opt.t[k]);
+    guess.x.insert(guess.x.end(), opt.x.begin() + k * n, opt.x.begin() + (k + 1) * n);
+    guess.u.insert(guess.u.end(), opt.u.begin() + k * m, opt.u.begin() + (k + 1) * m);
+    if (k == nodes - 1) break;
+  }
+  return guess;
+}
+
+std::vector<std::vector<int>> NearestStarts(const PointMatrix& starts, int k) {
+  const int count = static_cast<int>(starts.rows());
+  Eigen::RowVectorXd scale = starts.colwise().maxCoeff() - starts.colwise().minCoeff();
+  for (int i = 0; i < scale.size(); ++i) scale[i] = scale[i] > 0 ? 1 / scale[i] : 1.0;
+  const int kept = std::min(k, count - 1);
+  std::vector<std::vector<int>> near(count);
+  std::vector<std::pair<double, int>> d(count);
+  for (int s = 0; s < count; ++s) {
+    for (int r = 0; r < count; ++r) {
+      d[r] = {r == s ? std::numeric_limits<double>::infinity()
+                     : (starts.row(r) - starts.row(s)).cwiseProduct(scale).squaredNorm(),
+              r};
+    }
+    std::partial_sort(d.begin(), d.begin() + kept, d.end());
+    for (int j = 0; j < kept; ++j) near[s].push_back(d[j].second);
+  }
+  return near;
 }
 
 }  // namespace internal

@@ -274,6 +274,7 @@ TEST_F(DriverTest, BadInputFailsCleanly) {
       {"--verify_starts=-1", "--verify_starts"},
       {"--verify_threads=0", "--verify_threads"},
       {"--verify_tolerance=0", "--verify_tolerance"},
+      {"--verify_neighbours=-1", "--verify_neighbours"},
       {"--fit_tolerance=0", "--fit_tolerance"},
       {"--cost_gap_tolerance=nan", "--cost_gap_tolerance"},
       {"--stall_tolerance=-1", "--stall_tolerance"},
@@ -754,6 +755,22 @@ TEST_F(DriverTest, DriverEvaluatesAndVerifiesItsSavedModel) {
       nlohmann::json::parse(Slurp(dir_ / "one_guess" / "verification.json"));
   EXPECT_EQ(one["learned_guess"], false);
   EXPECT_LE(one["max_value_error"].get<double>(), 1e-6);
+  // Continuation from neighbours, on V* = x^T P x: nothing lower to find, and the flag's range is
+  // checked before any work.
+  r = Run(XTFC_VERIFY, "--model=" + model.string() + " --num_starts=4 --verify_neighbours=2"
+                       " --output_dir=" + (dir_ / "continued").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json continued =
+      nlohmann::json::parse(Slurp(dir_ / "continued" / "verification.json"));
+  EXPECT_EQ(continued["neighbours"], 2);
+  EXPECT_EQ(continued["continued"], 0);
+  EXPECT_LE(continued["max_value_error"].get<double>(), 1e-6);
+  r = Run(XTFC_VERIFY, "--model=" + model.string() + " --verify_neighbours=101 --output_dir=" +
+                           (dir_ / "bad_neighbours").string());
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("--verify_neighbours: neighbours must be in [0, 100]"), std::string::npos)
+      << r.err;
+  EXPECT_FALSE(fs::exists(dir_ / "bad_neighbours"));
 
   // --basis_fit refits the saved model's features to the verified J_opt, through the driver and
   // xtfc_verify alike, and refuses what cannot hold out a start.

@@ -141,6 +141,53 @@ TEST(Verify, FindsTheLowerOptimumNearAMaxwellSet) {
   EXPECT_EQ(internal::Summarize({v}).two_optima, 1);
 }
 
+// The same Maxwell start without the learned loop's guess: from the LQR guess it converges to
+// the higher optimum, and continuation from its neighbour at x1 = -0.73, whose LQR guess reaches
+// the lower family, must find the lower one. The model (the LQR value) plays no part in J_opt.
+TEST(Verify, ContinuationFromANeighbourFindsTheLowerOptimum) {
+  Detumbling problem;
+  problem.state_weight = Eigen::Vector3d(1, 2, 3);
+  PointMatrix starts(2, 3);
+  starts << -0.73, 0.9375, 0.9728,
+            -0.72, 0.9375, 0.9728;
+  VerificationOptions verify;
+  verify.optimizer.tolerance = 1e-4;
+  verify.learned_guess = false;
+  verify.num_threads = 2;
+  verify.neighbours = 1;
+  const VerificationReport report =
+      Verify(problem, ScaledLqrValue(problem, 1.0), starts, verify);
+  const StartVerification& v = report.starts[1];
+  ASSERT_TRUE(v.optimizer_success && v.optimizer_converged) << v.optimizer_message;
+  EXPECT_FALSE(report.starts[0].continued);
+  EXPECT_TRUE(v.continued);
+  EXPECT_FALSE(v.reoptimized);
+  // The first pass's optimum, which continuation replaced, is the other.
+  EXPECT_GT(v.other_optimum, v.j_opt * (1 + 1e-3));
+  EXPECT_NEAR(v.value_error, std::abs(v.value - v.j_opt) / v.j_opt, 1e-15);
+  EXPECT_EQ(report.summary.continued, 1);
+  EXPECT_EQ(report.summary.two_optima, 1);
+}
+
+TEST(NearestStarts, ByDistanceInUnitsOfEachAxisRange) {
+  PointMatrix starts(4, 2);
+  // x2's range is 100 times x1's: (0, 0)'s nearest is (0, 10), a tenth of x2's range away, not
+  // (0.5, 0), half of x1's.
+  starts << 0, 0,
+            0.5, 0,
+            0, 10,
+            1, 100;
+  const std::vector<std::vector<int>> near = internal::NearestStarts(starts, 2);
+  EXPECT_EQ(near[0], (std::vector<int>{2, 1}));
+  EXPECT_EQ(near[3], (std::vector<int>{1, 2}));
+  EXPECT_EQ(internal::NearestStarts(starts, 10)[2].size(), 3u);
+  VerificationOptions options;
+  std::string error;
+  options.neighbours = -1;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("neighbours"), std::string::npos);
+}
+
 // A verification report whose J_opt at each start is truth's V (the optimiser's part is not
 // under test here), with the trained model's V beside it.
 VerificationReport ReportOf(const ValueModel& truth, const ValueModel& model,

@@ -57,6 +57,15 @@ struct VerificationOptions {
   // near a Maxwell set (README, "The optimum is local: a Maxwell set"), for a second solve per
   // start.
   bool learned_guess = true;
+  // Continuation from neighbours: after the first pass, each start is solved again from the
+  // optimal trajectories of its `neighbours` nearest starts (distance in units of the starts'
+  // spread along each axis), and the lowest optimum is kept beyond J_opt's error bar. Passes
+  // repeat from the neighbours whose optimum moved, until none moves or after
+  // continuation_passes. A trajectory family that one start's guesses miss is then found from
+  // any start that reached it: the sweep that located the Maxwell set (README, "The optimum is
+  // local: a Maxwell set"). It costs up to `neighbours` solves per start and pass. 0: off.
+  int neighbours = 0;
+  int continuation_passes = 3;
 
   bool IsValid(std::string* error) const;
 };
@@ -73,9 +82,12 @@ struct StartVerification {
   double horizon = kNaN;
   int intervals = 0;
   bool reoptimized = false;  // the learned closed loop's guess found a lower local optimum
+  // A neighbour's optimal trajectory found a lower local optimum (VerificationOptions::neighbours).
+  bool continued = false;
   // The other local optimum's cost where the two solves (LQR guess, learned loop's guess) both
   // converged to costs further apart than twice J_opt's error bar: evidence of a Maxwell set
   // (two optimal trajectory families, V* kinked) near x0. NaN where they agree or one failed.
+  // With continuation, the last optimum that a lower one replaced.
   double other_optimum = kNaN;
   double value = kNaN;       // V(x0)
   double value_error = kNaN;  // |V - J_opt| / J_opt
@@ -94,6 +106,7 @@ struct VerificationSummary {
   int verified = 0;            // starts whose optimiser succeeded and converged
   int optimizer_failures = 0;  // starts whose optimiser failed or did not converge
   int reoptimized = 0;
+  int continued = 0;   // starts whose optimum came from a neighbour's trajectory
   int two_optima = 0;  // starts with an other_optimum
   double median_value_error = kNaN;
   double max_value_error = kNaN;
@@ -242,10 +255,67 @@ struct LimitedLqr {
 // Statistics over the starts (verification.cc).
 VerificationSummary Summarize(const std::vector<StartVerification>& starts);
 
+// For each row of starts, the k nearest other rows, nearest first (distance in units of the
+// rows' range along each axis; ties by index).
+std::vector<std::vector<int>> NearestStarts(const PointMatrix& starts, int k);
+
+// Calls work(s) for s = 0 .. count - 1 on threads threads.
+template <typename Work>
+void ForEachStart(int count, int threads, const Work& work) {
+  std::atomic<int> next{0};
+  auto worker = [&]() {
+    for (int s = next++; s < count; s = next++) work(s);
+  };
+  std::vector<std::thread> pool;
+  for (int i = 1; i < threads; ++i) pool.emplace_back(worker);
+  worker();
+  for (std::thread& thread : pool) thread.join();
+}
+
+// The relative errors of V, the learned loop and the LQR loop against out->j_opt.
+inline void SetGaps(StartVerification* out) {
+  if (!(out->j_opt > 0)) return;
+  out->value_error = std::abs(out->value - out->j_opt) / out->j_opt;
+  out->learned_gap = (out->j_learned - out->j_opt) / out->j_opt;
+  out->lqr_gap = (out->j_lqr - out->j_opt) / out->j_opt;
+}
+
+// At most this many intervals of an optimum are kept as a neighbour's guess: the optimiser's
+// first mesh, onto which a guess is interpolated, has options.optimizer.num_intervals (100).
+constexpr int kGuessIntervals = 256;
+
+// opt's trajectory as a guess, every k-th node and the last, at most kGuessIntervals intervals.
+TrajectoryGuess ThinnedGuess(const TrajectoryOptimum& opt, int n, int m);
+
+// Solves at x0 from guess and keeps a converged optimum lower than out->j_opt beyond its error
+// bar, recording the replaced one as out->other_optimum; returns whether it did (its trajectory,
+// thinned, in *kept).
+template <typename Problem>
+bool ReoptimizeFrom(const Problem& problem, const LqrResult& lqr, const TrajectoryGuess& guess,
+                    const VerificationOptions& options, StartVerification* out,
+                    TrajectoryGuess* kept) {
+  const TrajectoryOptimum better =
+      OptimizeTrajectory(problem, out->x0.data(), options.optimizer, &guess, &lqr);
+  if (!better.success || !better.converged) return false;
+  const double bar = 2 * std::max(out->j_opt_error, better.error_estimate) +
+                     kCostTieTolerance * out->j_opt;
+  if (!(better.cost < out->j_opt - bar)) return false;
+  out->other_optimum = out->j_opt;
+  out->j_opt = better.cost;
+  out->j_opt_error = better.error_estimate;
+  out->horizon = better.horizon;
+  out->intervals = better.num_intervals;
+  SetGaps(out);
+  *kept = ThinnedGuess(better, Problem::kNumStates, Problem::kNumControls);
+  return true;
+}
+
+// optimum, if given, gets the start's optimal trajectory (thinned) for continuation.
 template <typename Problem>
 StartVerification VerifyStart(const Problem& problem, const Policy<Problem>& policy,
                               const LqrResult& lqr, const double* x0,
-                              const VerificationOptions& options) {
+                              const VerificationOptions& options,
+                              TrajectoryGuess* optimum = nullptr) {
   constexpr int n = Problem::kNumStates;
   constexpr int m = Problem::kNumControls;
   const auto start_time = std::chrono::steady_clock::now();
@@ -304,11 +374,8 @@ StartVerification VerifyStart(const Problem& problem, const Policy<Problem>& pol
                                                  x0, options.convergence_ratio, bound);
     out.j_lqr = lqr_cost.cost;
     out.lqr_converged = lqr_cost.converged;
-    if (out.j_opt > 0) {
-      out.value_error = std::abs(out.value - out.j_opt) / out.j_opt;
-      out.learned_gap = (out.j_learned - out.j_opt) / out.j_opt;
-      out.lqr_gap = (out.j_lqr - out.j_opt) / out.j_opt;
-    }
+    SetGaps(&out);
+    if (optimum != nullptr) *optimum = ThinnedGuess(opt, n, m);
   }
   out.seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
@@ -340,17 +407,45 @@ VerificationReport Verify(const Problem& problem, const ValueModel& model,
     return report;
   }
   const Policy<Problem> policy(problem, model);
-  std::atomic<int> next{0};
-  auto worker = [&]() {
-    for (int s = next++; s < count; s = next++) {
-      report.starts[s] = internal::VerifyStart(problem, policy, lqr, starts.row(s).data(), options);
-    }
-  };
+  const bool continuation = options.neighbours > 0 && count > 1;
+  std::vector<TrajectoryGuess> optima(continuation ? count : 0);
   const int threads = std::max(1, std::min(options.num_threads, count));
-  std::vector<std::thread> pool;
-  for (int i = 1; i < threads; ++i) pool.emplace_back(worker);
-  worker();
-  for (std::thread& thread : pool) thread.join();
+  internal::ForEachStart(count, threads, [&](int s) {
+    report.starts[s] = internal::VerifyStart(problem, policy, lqr, starts.row(s).data(), options,
+                                             continuation ? &optima[s] : nullptr);
+  });
+  if (continuation) {
+    const std::vector<std::vector<int>> near = internal::NearestStarts(starts, options.neighbours);
+    // Which starts' optima moved in the last pass: all of them before the first.
+    std::vector<char> moved(count, 1);
+    for (int pass = 0; pass < options.continuation_passes; ++pass) {
+      // Each pass reads the last pass's optima and writes new ones, so its result does not
+      // depend on the order or the threads.
+      const std::vector<TrajectoryGuess> last = optima;
+      const std::vector<StartVerification> before = report.starts;
+      std::vector<char> now(count, 0);
+      internal::ForEachStart(count, threads, [&](int s) {
+        const auto verified = [&](int k) {
+          return before[k].optimizer_success && before[k].optimizer_converged;
+        };
+        if (!verified(s)) return;
+        const auto solve_start = std::chrono::steady_clock::now();
+        for (int k : near[s]) {
+          if (!moved[k] || !verified(k)) continue;
+          if (internal::ReoptimizeFrom(problem, lqr, last[k], options, &report.starts[s],
+                                       &optima[s])) {
+            report.starts[s].continued = true;
+            now[s] = 1;
+          }
+        }
+        report.starts[s].seconds += std::chrono::duration<double>(
+                                        std::chrono::steady_clock::now() - solve_start)
+                                        .count();
+      });
+      moved = now;
+      if (std::find(moved.begin(), moved.end(), 1) == moved.end()) break;
+    }
+  }
   report.summary = internal::Summarize(report.starts);
   report.summary.seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
