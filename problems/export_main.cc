@@ -26,7 +26,10 @@ int ToolMain() {
   // The options are checked before the model is read: a bad --prefix wastes no load.
   CExportOptions options;
   std::string error;
-  if (!ExportOptionsFromFlags(&options, &error)) return Fail(error);
+  if (!ExportOptionsFromFlags(&options, &error) ||
+      !RejectClosedLoopFlags("xtfc_export", &error)) {
+    return Fail(error);
+  }
   return RunOnSavedModel(FLAGS_model, [&](const auto& problem, const SavedModel& saved) {
     return ExportSavedModel(problem, saved, "xtfc_export " + saved.problem);
   });

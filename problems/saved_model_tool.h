@@ -19,6 +19,16 @@
 
 namespace xtfc::cli {
 
+// The closed-loop flags (kClosedLoopFlags) simulate a saved model in xtfc_eval and the drivers;
+// a tool that does not would ignore them: false with "--flag: ..." for the first one given.
+inline bool RejectClosedLoopFlags(const std::string& tool, std::string* error) {
+  const std::string flag = ClosedLoopFlagGiven();
+  if (flag.empty()) return true;
+  *error = "--" + flag + ": " + tool + " does not simulate the closed loop; xtfc_eval "
+           "--model=M --x0=... or the model's driver does";
+  return false;
+}
+
 // run(problem, saved) for the model file at path; its exit code, or kBadInput after one
 // "error: --model: ..." line.
 template <typename Run>

@@ -78,7 +78,9 @@ int VerifyModel(const Problem& problem, const SavedModel& saved) {
 
 int ToolMain() {
   std::string error;
-  if (!RejectExportFlags(&error)) return Fail(error);
+  if (!RejectExportFlags(&error) || !RejectClosedLoopFlags("xtfc_verify", &error)) {
+    return Fail(error);
+  }
   return RunOnSavedModel(FLAGS_model, [](const auto& problem, const SavedModel& saved) {
     return VerifyModel(problem, saved);
   });

@@ -219,7 +219,8 @@ namespace fs = std::filesystem;
 // Every file a driver or tool may write into --output_dir.
 constexpr const char* kOutputNames[] = {"summary.json",     "loss_history.csv",
                                         "value_grid.csv",   "trajectories.csv",
-                                        "verification.csv", "verification.json"};
+                                        "verification.csv", "verification.json",
+                                        "closed_loop.json"};
 
 // Leftovers are named "<prefix><pid>" or "<prefix>...-<pid>": those of processes that are gone
 // (a run killed while writing) are removed by the next writer to the same place.
@@ -484,11 +485,10 @@ nlohmann::json Settings() {
   return settings;
 }
 
-nlohmann::json ClosedLoopJson(const RunRecord& r) {
-  const ClosedLoopReport& c = r.assessment.closed_loop.report;
+nlohmann::json ClosedLoopJson(const ClosedLoopReport& c, const SimulationOptions& simulation) {
   return {{"trajectories", c.trajectories},
-          {"horizon", r.simulation.horizon},
-          {"convergence_tolerance", r.simulation.convergence_tolerance},
+          {"horizon", simulation.horizon},
+          {"convergence_tolerance", simulation.convergence_tolerance},
           {"converged_fraction", c.converged_fraction},
           {"max_final_state_norm", NumberOrNull(true, c.max_final_state_norm)},
           {"max_control_violation", c.max_control_violation},
@@ -496,6 +496,26 @@ nlohmann::json ClosedLoopJson(const RunRecord& r) {
           {"mean_cost_ratio_vs_lqr", NumberOrNull(true, c.mean_cost_ratio_vs_lqr)},
           {"lqr_converged_fraction", NumberOrNull(true, c.lqr_converged_fraction)},
           {"worse_than_lqr", c.worse_than_lqr}};
+}
+
+// What the closed loop from the starts says against V and the limited LQR: one message per
+// contradiction (exit kClosedLoopContradicts).
+std::vector<std::string> ClosedLoopVerdicts(const ClosedLoopReport& c) {
+  std::vector<std::string> messages;
+  std::ostringstream out;
+  out << std::setprecision(3);
+  if (c.trajectories > 0 && !(c.median_cost_gap <= FLAGS_cost_gap_tolerance)) {
+    out << "the closed loop contradicts V: median |J - V| / V = " << c.median_cost_gap << " over "
+        << c.trajectories << " starts (--cost_gap_tolerance=" << FLAGS_cost_gap_tolerance << ")";
+    messages.push_back(out.str());
+    out.str("");
+  }
+  if (c.worse_than_lqr > 0) {
+    out << "the learned closed loop does worse than the limited LQR controller from "
+        << c.worse_than_lqr << " of " << c.trajectories << " starts";
+    messages.push_back(out.str());
+  }
+  return messages;
 }
 
 // What the run's own checks say of the result, most severe first (driver.h's exit codes).
@@ -529,16 +549,8 @@ Verdict Judge(const RunRecord& r) {
   if (!r.assessment.stability.stabilising) {
     add(kNotStabilising, "not the stabilising solution of the HJB: " + r.assessment.stability.message);
   }
-  const ClosedLoopReport& c = r.assessment.closed_loop.report;
-  if (c.trajectories > 0 && !(c.median_cost_gap <= FLAGS_cost_gap_tolerance)) {
-    add(kClosedLoopContradicts,
-        text("the closed loop contradicts V: median |J - V| / V = ", c.median_cost_gap, " over ",
-             c.trajectories, " starts (--cost_gap_tolerance=", FLAGS_cost_gap_tolerance, ")"));
-  }
-  if (c.worse_than_lqr > 0) {
-    add(kClosedLoopContradicts,
-        text("the learned closed loop does worse than the limited LQR controller from ",
-             c.worse_than_lqr, " of ", c.trajectories, " starts"));
+  for (const std::string& message : ClosedLoopVerdicts(r.assessment.closed_loop.report)) {
+    add(kClosedLoopContradicts, message);
   }
   const VerificationSummary& f = r.assessment.verification.summary;
   if (f.starts > 0) {
@@ -776,7 +788,7 @@ std::string SummaryJson(const RunRecord& r) {
                     {"hessian_mismatch_vs_lqr", NumberOrNull(st.lqr_available,
                                                              st.hessian_mismatch)},
                     {"message", st.message}};
-  j["closed_loop"] = ClosedLoopJson(r);
+  j["closed_loop"] = ClosedLoopJson(r.assessment.closed_loop.report, r.simulation);
   j["training_region"] = RegionJson(r);
   j["rollouts"] = RolloutJson(r.summary);
   j["sublevel_set"] = {{"level", NumberOrNull(true, r.assessment.sublevel.level)},
@@ -794,22 +806,21 @@ std::string SummaryJson(const RunRecord& r) {
   return j.dump(2) + "\n";
 }
 
-std::string TrajectoriesCsv(const RunRecord& r) {
+std::string TrajectoriesCsv(const MonteCarloResult& runs, int num_states, int num_controls) {
   std::ostringstream out;
   out << std::setprecision(12) << "id,t";
-  for (int i = 0; i < r.num_states; ++i) out << ",x" << i + 1;
-  for (int k = 0; k < r.num_controls; ++k) out << ",u" << k + 1;
+  for (int i = 0; i < num_states; ++i) out << ",x" << i + 1;
+  for (int k = 0; k < num_controls; ++k) out << ",u" << k + 1;
   out << ",cost,policy\n";
   const std::pair<const char*, const std::vector<Trajectory>*> policies[] = {
-      {"xtfc", &r.assessment.closed_loop.learned}, {"lqr", &r.assessment.closed_loop.lqr},
-      {"exact", &r.assessment.closed_loop.exact}};
+      {"xtfc", &runs.learned}, {"lqr", &runs.lqr}, {"exact", &runs.exact}};
   for (const auto& [name, trajectories] : policies) {
     for (size_t id = 0; id < trajectories->size(); ++id) {
       const Trajectory& t = (*trajectories)[id];
       for (size_t s = 0; s < t.t.size(); ++s) {
         out << id << "," << t.t[s];
-        for (int i = 0; i < r.num_states; ++i) out << "," << t.x[s * r.num_states + i];
-        for (int k = 0; k < r.num_controls; ++k) out << "," << t.u[s * r.num_controls + k];
+        for (int i = 0; i < num_states; ++i) out << "," << t.x[s * num_states + i];
+        for (int k = 0; k < num_controls; ++k) out << "," << t.u[s * num_controls + k];
         out << "," << t.cost[s] << "," << name << "\n";
       }
     }
@@ -1207,7 +1218,9 @@ bool RejectTrainingFlags(std::string* error) {
   static const char* const kOnSavedModels[] = {
       "model",         "points",         "out",           "output_dir",     "seed",
       "verify_starts", "verify_threads", "verify_tolerance", "verify_learned_guess",
-      "verify_neighbours", "fit_tolerance", "cost_gap_tolerance",
+      "verify_neighbours", "fit_tolerance", "cost_gap_tolerance", "x0", "mc_trajectories",
+      "horizon", "output_step", "ode_abs_tolerance", "ode_rel_tolerance",
+      "convergence_tolerance",
       "export_c",      "prefix",         "input_matrix",  "basis_fit",     "basis_sizes",
       "save_model"};  // --save_model has its own message (Main)
   const std::vector<std::string> shared = SharedProblemParameters();
@@ -1844,6 +1857,68 @@ bool PrepareOutputs(std::string* error) {
   return true;
 }
 
+std::string ClosedLoopText(const ClosedLoopReport& c, const SimulationOptions& simulation,
+                           const LqrResult& lqr) {
+  if (c.trajectories == 0) return "";
+  std::ostringstream out;
+  out << std::setprecision(3) << "closed loop from " << c.trajectories << " starts over "
+      << simulation.horizon << " s\n"
+      << "  converged          " << 100 * c.converged_fraction << "% (|x(T)| <= "
+      << simulation.convergence_tolerance << "; LQR " << 100 * c.lqr_converged_fraction
+      << "%)\n"
+      << "  control violation  " << c.max_control_violation << "\n"
+      << "  median |J - V|/V   " << c.median_cost_gap << "\n"
+      << "  mean J / J_lqr     " << c.mean_cost_ratio_vs_lqr << " (worse than LQR from "
+      << c.worse_than_lqr << ")\n";
+  // Costs count x(T)^T P x(T) for what is left, so the gaps hold; "converged 0%" would not.
+  if (c.converged_fraction == 0 && c.lqr_converged_fraction == 0 && lqr.success &&
+      lqr.slowest_rate > 0) {
+    out << "  note               neither closed loop came home within the horizon: 20 LQR "
+           "time constants are "
+        << RolloutHorizon(lqr) << " s (--horizon=0)\n";
+  }
+  return out.str();
+}
+
+// Local stability at the origin does not make the policy good everywhere: say so when closed-loop
+// runs from the domain fail.
+void WarnUnconverged(const ClosedLoopReport& c, const SimulationOptions& simulation) {
+  if (c.trajectories > 0 && c.converged_fraction < 1) {
+    const int failed = static_cast<int>(std::lround((1 - c.converged_fraction) * c.trajectories));
+    std::cerr << "warning: " << failed << " of " << c.trajectories
+              << " closed-loop runs did not converge (|x(T)| > " << simulation.convergence_tolerance
+              << ")\n";
+  }
+}
+
+int ReportClosedLoop(const std::string& title, const MonteCarloResult& runs,
+                     const SimulationOptions& simulation, const LqrResult& lqr, int num_states,
+                     int num_controls) {
+  std::cout << title << ": " << ClosedLoopText(runs.report, simulation, lqr);
+  const std::vector<std::string> verdicts = ClosedLoopVerdicts(runs.report);
+  for (const std::string& message : verdicts) std::cerr << "verdict: " << message << "\n";
+  WarnUnconverged(runs.report, simulation);
+  if (!FLAGS_output_dir.empty()) {
+    std::string error;
+    if (!PublishOutputSet(
+            FLAGS_output_dir,
+            {{"trajectories.csv", TrajectoriesCsv(runs, num_states, num_controls)},
+             {"closed_loop.json", ClosedLoopJson(runs.report, simulation).dump(2) + "\n"}},
+            &error)) {
+      return Fail("--output_dir: " + error);
+    }
+    std::cout << "wrote 2 files to " << FLAGS_output_dir << "/\n";
+  }
+  return verdicts.empty() ? kSuccess : kClosedLoopContradicts;
+}
+
+std::string ClosedLoopFlagGiven() {
+  for (const char* flag : kClosedLoopFlags) {
+    if (FlagGiven(flag)) return flag;
+  }
+  return "";
+}
+
 int Report(const RunRecord& r) {
   const SolverSummary& s = r.summary;
   const ValidationReport& v = r.assessment.validation;
@@ -1895,24 +1970,7 @@ int Report(const RunRecord& r) {
   if (st.lqr_available) out << ", |Hess V/2 - P_lqr|/|P| " << st.hessian_mismatch;
   out << ": " << (st.stabilising ? "stabilising" : "NOT stabilising") << "\n";
   const ClosedLoopReport& c = r.assessment.closed_loop.report;
-  if (c.trajectories > 0) {
-    out << "closed loop from " << c.trajectories << " starts over " << r.simulation.horizon
-        << " s\n"
-        << "  converged          " << 100 * c.converged_fraction << "% (|x(T)| <= "
-        << r.simulation.convergence_tolerance << "; LQR " << 100 * c.lqr_converged_fraction
-        << "%)\n"
-        << "  control violation  " << c.max_control_violation << "\n"
-        << "  median |J - V|/V   " << c.median_cost_gap << "\n"
-        << "  mean J / J_lqr     " << c.mean_cost_ratio_vs_lqr << " (worse than LQR from "
-        << c.worse_than_lqr << ")\n";
-    // Costs count x(T)^T P x(T) for what is left, so the gaps hold; "converged 0%" would not.
-    if (c.converged_fraction == 0 && c.lqr_converged_fraction == 0 && s.lqr.success &&
-        s.lqr.slowest_rate > 0) {
-      out << "  note               neither closed loop came home within the horizon: 20 LQR "
-             "time constants are "
-          << RolloutHorizon(s.lqr) << " s (--horizon=0)\n";
-    }
-  }
+  out << ClosedLoopText(c, r.simulation, s.lqr);
   if (o.region.type == TrainingRegion::kTrajectories) {
     out << "training region      " << s.region_rounds << " solve(s), box [";
     for (int i = 0; i < s.training_lower.size(); ++i) {
@@ -1960,14 +2018,7 @@ int Report(const RunRecord& r) {
               << "cancel (max |beta| " << r.model.beta().cwiseAbs().maxCoeff()
               << "); --regularization bounds them\n";
   }
-  // Local stability at the origin does not make the policy good everywhere: say so when closed-
-  // loop runs from the domain fail.
-  if (c.trajectories > 0 && c.converged_fraction < 1) {
-    const int failed = static_cast<int>(std::lround((1 - c.converged_fraction) * c.trajectories));
-    std::cerr << "warning: " << failed << " of " << c.trajectories
-              << " closed-loop runs did not converge (|x(T)| > " << r.simulation.convergence_tolerance
-              << ")\n";
-  }
+  WarnUnconverged(c, r.simulation);
 
   // One set, the saved model included when it is saved into the output directory, published in
   // one step. A model saved elsewhere is its own file, renamed into place before the set.
@@ -1975,7 +2026,8 @@ int Report(const RunRecord& r) {
   if (!FLAGS_output_dir.empty()) {
     files = {{"loss_history.csv", LossHistoryCsv(s)}, {"value_grid.csv", ValueGridCsv(r)}};
     if (r.assessment.closed_loop.report.trajectories > 0) {
-      files.push_back({"trajectories.csv", TrajectoriesCsv(r)});
+      files.push_back({"trajectories.csv", TrajectoriesCsv(r.assessment.closed_loop,
+                                                           r.num_states, r.num_controls)});
     }
     if (r.verify_starts.rows() > 0) {
       files.push_back({"verification.csv", VerificationCsv(r.assessment.verification, r.num_states)});

@@ -724,6 +724,47 @@ TEST_F(DriverTest, SavedModelReproducesTheDriver) {
   EXPECT_LE(max_u, 1e-9);
 }
 
+// A saved model's closed loop from the user's start, through its driver and xtfc_eval alike;
+// the tools that do not simulate refuse the closed-loop flags instead of ignoring them.
+TEST_F(DriverTest, SavedModelsClosedLoopFromAStart) {
+  const fs::path model = dir_ / "model.json";
+  ASSERT_EQ(Run(XTFC_NONLINEAR, "--mc_trajectories=0 --save_model=" + model.string()).code, 0);
+  const std::string flags = "--model=" + model.string() + " --x0=0.5,-0.5 --mc_trajectories=2";
+  Result r = Run(XTFC_NONLINEAR, flags + " --output_dir=" + (dir_ / "driver").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("closed loop from 3 starts"), std::string::npos) << r.out;
+  const nlohmann::json j = nlohmann::json::parse(Slurp(dir_ / "driver" / "closed_loop.json"));
+  EXPECT_EQ(j["trajectories"], 3);
+  EXPECT_EQ(j["worse_than_lqr"], 0);
+  EXPECT_EQ(j["converged_fraction"], 1.0);
+  // V* is the LQR value here, so the realised cost matches V to the integration's accuracy.
+  EXPECT_LE(j["median_cost_gap"].get<double>(), 1e-4);
+  const std::string trajectories = Slurp(dir_ / "driver" / "trajectories.csv");
+  EXPECT_EQ(trajectories.rfind("id,t,x1,x2,u1,cost,policy\n0,0,0.5,-0.5,", 0), 0u)
+      << trajectories.substr(0, 200);
+  EXPECT_NE(trajectories.find(",lqr\n"), std::string::npos);
+  r = Run(XTFC_EVAL, flags + " --output_dir=" + (dir_ / "eval").string());
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(Slurp(dir_ / "eval" / "trajectories.csv"), trajectories);
+
+  const std::pair<std::string, std::string> bad[] = {
+      {"nonlinear --model=" + model.string() + " --x0=1", "--x0"},
+      {"nonlinear " + flags + " --verify_starts=4", "--x0: simulates the model's closed loop"},
+      {"nonlinear " + flags + " --horizon=-1", "--horizon"},
+      {"eval " + flags + " --out=" + (dir_ / "v.csv").string(), "--out: only with --points"},
+      {"verify " + flags, "--x0: xtfc_verify does not simulate the closed loop"},
+  };
+  for (const auto& [args, message] : bad) {
+    const std::string tool = args.substr(0, args.find(' '));
+    const std::string binary = tool == "eval" ? XTFC_EVAL : tool == "verify" ? XTFC_VERIFY
+                                                                              : XTFC_NONLINEAR;
+    r = Run(binary, args.substr(args.find(' ') + 1) + " --output_dir=" + (dir_ / "bad").string());
+    EXPECT_EQ(r.code, 1) << args;
+    EXPECT_NE(r.err.find(message), std::string::npos) << args << ": " << r.err;
+    EXPECT_FALSE(fs::exists(dir_ / "bad")) << args;
+  }
+}
+
 // The driver itself evaluates and verifies its saved models (cli::Main), as xtfc_eval and
 // xtfc_verify do, and refuses another problem's.
 TEST_F(DriverTest, DriverEvaluatesAndVerifiesItsSavedModel) {
@@ -834,7 +875,10 @@ TEST_F(DriverTest, DriverEvaluatesAndVerifiesItsSavedModel) {
             std::string::npos) << r.err;
   r = Run(XTFC_NONLINEAR, "--model=" + model.string());
   EXPECT_EQ(r.code, 1);
-  EXPECT_NE(r.err.find("--model: give --points, --verify_starts or --export_c"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("--model: give --points, --verify_starts, --x0 (the closed loop) or "
+                       "--export_c"),
+            std::string::npos)
+      << r.err;
   r = Run(XTFC_NONLINEAR, points);
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.err.find("--points/--out: evaluate a saved model"), std::string::npos) << r.err;

@@ -430,6 +430,42 @@ int ReportVerification(const std::string& title, const VerificationReport& repor
                        const VerificationOptions& options, int num_states,
                        const SavedModel* saved = nullptr);
 
+// The closed-loop flags. On a saved model they ask for its closed loop (SimulateSavedModel).
+inline constexpr const char* kClosedLoopFlags[] = {
+    "x0", "mc_trajectories", "horizon", "output_step", "ode_abs_tolerance", "ode_rel_tolerance",
+    "convergence_tolerance"};
+// The first of kClosedLoopFlags given on the command line, or "" without one.
+std::string ClosedLoopFlagGiven();
+
+// The closed loop from runs' starts on stdout under title (as a driver prints it), with its
+// verdicts; trajectories.csv and closed_loop.json (summary.json's closed_loop) under
+// --output_dir. Exit code kClosedLoopContradicts where median |J - V| / V is over
+// --cost_gap_tolerance or the learned loop does worse than the limited LQR from some start.
+int ReportClosedLoop(const std::string& title, const MonteCarloResult& runs,
+                     const SimulationOptions& simulation, const LqrResult& lqr, int num_states,
+                     int num_controls);
+
+// A saved model's closed loop from --x0 (default 0.9 times the domain's upper corner) and
+// --mc_trajectories uniform starts in its domain, over --horizon, beside the limited LQR's: what
+// a driver simulates after its solve, for a controller already trained.
+template <typename Problem>
+int SimulateSavedModel(const Problem& problem, const SavedModel& saved,
+                       const std::string& title) {
+  std::string error;
+  const LqrResult lqr = SolveLqr(problem);
+  SimulationOptions simulation;
+  if (!SimulationFromFlags(&simulation, &error, &lqr)) return Fail(error);
+  PointMatrix starts;
+  if (!StartsFromFlags(saved.domain_lower, saved.domain_upper, &starts, &error)) {
+    return Fail(error);
+  }
+  if (!PrepareOutputs(&error)) return Fail(error);
+  WarnOutsideTrainingBox(saved, starts);
+  const MonteCarloResult runs = RunMonteCarlo(problem, saved.model, starts, simulation, &lqr);
+  return ReportClosedLoop(title, runs, simulation, lqr, Problem::kNumStates,
+                          Problem::kNumControls);
+}
+
 // --model, --points and --out: a saved model and what to do with it (Main, xtfc_eval).
 struct SavedModelFlags {
   std::string model;
@@ -469,7 +505,7 @@ int ExportSavedModel(const Problem& problem, const SavedModel& saved, const std:
 
 // Beside --model a training flag (one of this layer's, other than the shared problem parameters
 // and those that act on a saved model: --model, --points, --out, --output_dir, --seed,
-// --verify_*, --fit_tolerance, --cost_gap_tolerance) would be silently ignored. False, with
+// --verify_*, --fit_tolerance, --cost_gap_tolerance, kClosedLoopFlags) would be silently ignored. False, with
 // "--name: ..." in *error, for the first one set.
 bool RejectTrainingFlags(std::string* error);
 
@@ -631,6 +667,8 @@ struct ProblemCli {
 //     state of P (EvaluateModel);
 //   - --model=M --verify_starts=N: the saved model against trajectory optimisation at N starts
 //     spread over its domain (ReportVerification);
+//   - --model=M --x0=X [--mc_trajectories=K --horizon=T ...]: the saved model's closed loop
+//     from X and K uniform starts, beside the limited LQR's (SimulateSavedModel);
 //   - --model=M --export_c --output_dir=D [--prefix=P --input_matrix=auto]: the saved model as a
 //     dependency-free C99 controller, D/P.h and D/P.c (ExportSavedModel), as xtfc_export writes.
 // Returns the exit code (see ExitCode).
@@ -648,7 +686,7 @@ int Main(int argc, char** argv, ProblemCli<Problem> cli = {}) {
     cli.usage = "Learns the optimal feedback controller of the " + cli.name +
                 " problem from the HJB equation with X-TFC and Ceres.\nUsage: " + argv[0] +
                 " [flags] | --model=M --points=P [--out=O] | --model=M --verify_starts=N | "
-                "--model=M --export_c --output_dir=D";
+                "--model=M --x0=X [--mc_trajectories=K] | --model=M --export_c --output_dir=D";
   }
   Problem problem;  // its defaults, then the command line's or the model file's parameters
   std::vector<std::string> parameters = SharedProblemParameters();
@@ -696,14 +734,22 @@ int Main(int argc, char** argv, ProblemCli<Problem> cli = {}) {
   if (!ProblemFromSavedModel(saved, cli.tolerate, cli.build, &problem, &error)) {
     return Fail(error);
   }
+  const std::string closed_loop = ClosedLoopFlagGiven();
   if (flags.export_c) {
-    if (!flags.points.empty() || FlagGiven("verify_starts")) {
-      return Fail("--export_c: exports the model; evaluate (--points) or verify "
-                  "(--verify_starts) it in another run");
+    if (!flags.points.empty() || FlagGiven("verify_starts") || !closed_loop.empty()) {
+      return Fail("--export_c: exports the model; evaluate (--points), verify (--verify_starts) "
+                  "or simulate (--x0, --mc_trajectories) it in another run");
     }
     return ExportSavedModel(problem, saved, cli.name + " --export_c");
   }
   if (!RejectExportFlags(&error)) return Fail(error);
+  if (!closed_loop.empty()) {
+    if (!flags.points.empty() || FlagGiven("verify_starts")) {
+      return Fail("--" + closed_loop + ": simulates the model's closed loop; evaluate (--points) "
+                  "or verify (--verify_starts) it in another run");
+    }
+    return SimulateSavedModel(problem, saved, cli.name + " closed loop");
+  }
   if (!flags.points.empty()) return EvaluateModel(problem, saved, flags.points, flags.out);
   VerificationOptions options;
   PointMatrix starts;
@@ -711,7 +757,9 @@ int Main(int argc, char** argv, ProblemCli<Problem> cli = {}) {
                              &error)) {
     return Fail(error);
   }
-  if (starts.rows() == 0) return Fail("--model: give --points, --verify_starts or --export_c");
+  if (starts.rows() == 0) {
+    return Fail("--model: give --points, --verify_starts, --x0 (the closed loop) or --export_c");
+  }
   if (!BasisFitFromFlags(starts.rows(), &error)) return Fail(error);
   if (!PrepareOutputs(&error)) return Fail(error);
   WarnOutsideTrainingBox(saved, starts);

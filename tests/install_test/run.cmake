@@ -69,6 +69,15 @@ run(${driver} --model=${WORK_DIR}/run/model.json --verify_starts=4
     --output_dir=${WORK_DIR}/verified)
 expect_file(${WORK_DIR}/verified/verification.csv)
 expect_file(${WORK_DIR}/verified/verification.json)
+# Its closed loop from a start of the user's, as the driver simulated it after the solve.
+run(${driver} --model=${WORK_DIR}/run/model.json --x0=0.5,-0.25 --mc_trajectories=0
+    --output_dir=${WORK_DIR}/closed)
+file(READ ${WORK_DIR}/closed/closed_loop.json closed)
+string(FIND "${closed}" "\"trajectories\": 1," at)
+if(at EQUAL -1)
+  message(FATAL_ERROR "unexpected closed loop: ${closed}")
+endif()
+expect_file(${WORK_DIR}/closed/trajectories.csv)
 
 # The model exported to C (B(x) is a hook here, the oscillator's gain depends on x1), compiled
 # as strict C99 into the user's program: V and u as the driver evaluated them.
@@ -81,7 +90,7 @@ if(NOT code EQUAL 0 OR NOT exported MATCHES "^V=0.3125 u=0.3125 Vf=0.3125 uf=0.3
   message(FATAL_ERROR "unexpected exported controller (${code}): ${exported}")
 endif()
 run_fails(1 "error: --mass: unknown flag" ${driver} --mass=2)
-run_fails(1 "--model: give --points, --verify_starts or --export_c" ${driver}
+run_fails(1 "--model: give --points, --verify_starts, --x0 (the closed loop) or --export_c" ${driver}
           --model=${WORK_DIR}/run/model.json)
 file(READ ${WORK_DIR}/run/model.json saved)
 string(REPLACE "\"oscillator\"" "\"pendulum\"" saved "${saved}")
