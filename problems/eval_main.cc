@@ -53,7 +53,7 @@ int ToolMain() {
   if (!RejectExportFlags(&error)) return Fail(error);
   return RunOnSavedModel(FLAGS_model, [&](const auto& problem, const SavedModel& saved) {
     if (!closed_loop.empty()) {
-      return SimulateSavedModel(problem, saved, "xtfc_eval " + saved.problem + " closed loop");
+      return SimulateSavedModel(problem, saved, "xtfc_eval " + saved.problem);
     }
     return EvaluateModel(problem, saved, FLAGS_points, FLAGS_out);
   });

@@ -684,6 +684,9 @@ nlohmann::json VerificationJson(const VerificationReport& report,
           {"median_lqr_gap", NumberOrNull(true, f.median_lqr_gap)},
           {"max_lqr_gap", NumberOrNull(true, f.max_lqr_gap)},
           {"learned_worse_than_lqr", f.learned_worse_than_lqr},
+          {"max_excess_over_lqr", NumberOrNull(true, f.max_excess_over_lqr)},
+          {"worst_value_start", f.worst_value_start},
+          {"worst_excess_start", f.worst_excess_start},
           {"learned_not_converged", f.learned_not_converged},
           {"max_j_opt_error", NumberOrNull(true, f.max_j_opt_error)},
           {"tolerance", options.optimizer.tolerance},
@@ -960,16 +963,30 @@ bool ReadStates(const char* flag, const std::string& path, int n, PointMatrix* s
 }
 
 
-std::string VerificationStatistics(const VerificationSummary& f) {
+std::string VerificationStatistics(const VerificationReport& report) {
+  const VerificationSummary& f = report.summary;
   std::ostringstream out;
-  out << std::setprecision(3) << "  verified           " << f.verified
-      << " (optimiser error <= " << f.max_j_opt_error << " of J_opt; " << f.optimizer_failures
-      << " failed)\n"
-      << "  |V - J_opt|/J_opt  median " << f.median_value_error << ", max " << f.max_value_error
-      << "\n"
+  out << std::setprecision(3);
+  auto at = [&](int start) {
+    if (start < 0 || start >= static_cast<int>(report.starts.size())) return;
+    out << " at [";
+    const Eigen::VectorXd& x0 = report.starts[start].x0;
+    for (int i = 0; i < x0.size(); ++i) out << (i ? ", " : "") << x0[i];
+    out << "]";
+  };
+  out << "  verified           " << f.verified << " (optimiser error <= " << f.max_j_opt_error
+      << " of J_opt; " << f.optimizer_failures << " failed)\n"
+      << "  |V - J_opt|/J_opt  median " << f.median_value_error << ", max " << f.max_value_error;
+  at(f.worst_value_start);
+  out << "\n"
       << "  (J - J_opt)/J_opt  median " << f.median_learned_gap << ", max " << f.max_learned_gap
       << " (limited LQR: median " << f.median_lqr_gap << ", max " << f.max_lqr_gap << ")\n"
-      << "  worse than LQR     " << f.learned_worse_than_lqr << " starts\n";
+      << "  worse than LQR     " << f.learned_worse_than_lqr << " starts";
+  if (f.learned_worse_than_lqr > 0 && f.max_excess_over_lqr > 0) {
+    out << ", by at most " << f.max_excess_over_lqr << " of J_lqr";
+    at(f.worst_excess_start);
+  }
+  out << "\n";
   if (f.continued > 0) {
     out << "  continued          " << f.continued
         << " starts (a neighbour's optimal trajectory led to a lower optimum)\n";
@@ -1121,7 +1138,7 @@ int ReportVerification(const std::string& title, const VerificationReport& repor
   std::string error;
   std::cout << std::setprecision(3) << title << ": " << f.starts
             << " starts, " << f.seconds << " s\n"
-            << VerificationStatistics(f);
+            << VerificationStatistics(report);
   std::optional<BasisFitReport> fit;
   if (saved != nullptr) {
     fit = BasisFitIfAsked(saved->model, report, saved->domain_lower, saved->domain_upper);
@@ -1857,6 +1874,8 @@ bool PrepareOutputs(std::string* error) {
   return true;
 }
 
+namespace {
+
 std::string ClosedLoopText(const ClosedLoopReport& c, const SimulationOptions& simulation,
                            const LqrResult& lqr) {
   if (c.trajectories == 0) return "";
@@ -1890,6 +1909,8 @@ void WarnUnconverged(const ClosedLoopReport& c, const SimulationOptions& simulat
               << ")\n";
   }
 }
+
+}  // namespace
 
 int ReportClosedLoop(const std::string& title, const MonteCarloResult& runs,
                      const SimulationOptions& simulation, const LqrResult& lqr, int num_states,
@@ -2003,7 +2024,7 @@ int Report(const RunRecord& r) {
   if (f.starts > 0) {
     out << "verification against trajectory optimisation, " << f.starts << " starts, "
         << f.seconds << " s\n"
-        << VerificationStatistics(f);
+        << VerificationStatistics(r.assessment.verification);
     if (r.basis_fit) out << BasisFitText(*r.basis_fit);
   }
   std::cout << out.str();

@@ -213,7 +213,8 @@ VerificationSummary Summarize(const std::vector<StartVerification>& starts) {
   s.starts = static_cast<int>(starts.size());
   std::vector<double> value, learned, lqr;
   double max_error = 0;
-  for (const StartVerification& v : starts) {
+  for (size_t k = 0; k < starts.size(); ++k) {
+    const StartVerification& v = starts[k];
     if (!v.optimizer_success || !v.optimizer_converged) {
       ++s.optimizer_failures;
       continue;
@@ -225,9 +226,22 @@ VerificationSummary Summarize(const std::vector<StartVerification>& starts) {
     // x0 = 0 has J_opt = 0 and no relative error; it is right by construction (V(0) = 0).
     if (!(v.j_opt > 0)) continue;
     max_error = std::max(max_error, v.j_opt_error / v.j_opt);
+    // A NaN error (a V that overflowed) is the worst, as it makes the maximum NaN.
+    const double worst = s.worst_value_start < 0 ? 0 : starts[s.worst_value_start].value_error;
+    if (s.worst_value_start < 0 || (!std::isnan(worst) && !(v.value_error <= worst))) {
+      s.worst_value_start = static_cast<int>(k);
+    }
     value.push_back(v.value_error);
     learned.push_back(v.learned_gap);
     lqr.push_back(v.lqr_gap);
+    if (v.learned_converged && std::isfinite(v.j_learned) && std::isfinite(v.j_lqr) &&
+        v.j_lqr > 0) {
+      const double excess = (v.j_learned - v.j_lqr) / v.j_lqr;
+      if (s.worst_excess_start < 0 || excess > s.max_excess_over_lqr) {
+        s.max_excess_over_lqr = excess;
+        s.worst_excess_start = static_cast<int>(k);
+      }
+    }
     s.learned_not_converged += !v.learned_converged;
     // A learned loop that did not converge has a meaningless cost; it counts as worse.
     s.learned_worse_than_lqr += !v.learned_converged || !std::isfinite(v.j_learned) ||

@@ -789,6 +789,10 @@ TEST_F(DriverTest, DriverEvaluatesAndVerifiesItsSavedModel) {
   EXPECT_FALSE(j.contains("basis_fit"));
   EXPECT_EQ(j["learned_guess"], true);
   EXPECT_EQ(j["two_optima"], 0);
+  EXPECT_GE(j["worst_value_start"].get<int>(), 0);
+  EXPECT_LT(j["worst_value_start"].get<int>(), 4);
+  EXPECT_LE(j["max_excess_over_lqr"].get<double>(), 1e-6);  // the LQR is optimal here
+  EXPECT_NE(r.out.find(" at ["), std::string::npos) << r.out;  // where V is worst
   r = Run(XTFC_VERIFY, "--model=" + model.string() + " --num_starts=4 --verify_learned_guess=false"
                        " --output_dir=" + (dir_ / "one_guess").string());
   ASSERT_EQ(r.code, 0) << r.err;

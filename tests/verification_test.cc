@@ -61,6 +61,9 @@ TEST(Verify, WrongModelIsCaught) {
   EXPECT_NEAR(s.max_value_error, 1.0, 1e-6);
   EXPECT_GT(s.median_learned_gap, 1e-3);
   EXPECT_EQ(s.learned_worse_than_lqr, 5);
+  EXPECT_GT(s.max_excess_over_lqr, 1e-3);
+  EXPECT_GE(s.worst_value_start, 0);
+  EXPECT_LT(s.worst_excess_start, 5);
 }
 
 // Each start is independent: the thread count changes nothing, bit for bit.
@@ -93,18 +96,31 @@ TEST(Verify, SummaryCountsFailuresAndKeepsNaN) {
     v.learned_gap = v.lqr_gap = 0.1;
   }
   starts[1].learned_converged = false;
+  starts[1].j_learned = 5;  // not converged: counted as worse, but its cost is no excess
   starts[2].value_error = std::nan("");
   starts[2].optimizer_converged = true;
+  starts[2].j_learned = 1.21;
   StartVerification failed;
   failed.optimizer_message = "x";
   starts.push_back(failed);
-  const VerificationSummary s = internal::Summarize(starts);
+  VerificationSummary s = internal::Summarize(starts);
   EXPECT_EQ(s.starts, 4);
   EXPECT_EQ(s.verified, 3);
   EXPECT_EQ(s.optimizer_failures, 1);
   EXPECT_EQ(s.learned_not_converged, 1);
-  EXPECT_EQ(s.learned_worse_than_lqr, 1);
+  EXPECT_EQ(s.learned_worse_than_lqr, 2);
   EXPECT_TRUE(std::isnan(s.max_value_error));
+  EXPECT_EQ(s.worst_value_start, 2);
+  EXPECT_NEAR(s.max_excess_over_lqr, 0.1, 1e-12);
+  EXPECT_EQ(s.worst_excess_start, 2);
+  // Finite errors: the largest, the first of equals.
+  starts[2].value_error = 1e-5;
+  starts[2].j_learned = 1.1;
+  s = internal::Summarize(starts);
+  EXPECT_EQ(s.worst_value_start, 0);
+  EXPECT_EQ(s.max_excess_over_lqr, 0);
+  starts[1].value_error = 3e-4;
+  EXPECT_EQ(internal::Summarize(starts).worst_value_start, 1);
 }
 
 // Detumbling with Q = diag(1, 2, 3) has a Maxwell set: at this start two families of optimal

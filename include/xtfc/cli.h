@@ -137,8 +137,9 @@ bool ParametersFromFlags(const ParameterList& parameters, std::string* error);
 // True when the flag called name was given on the command line (or set by a program).
 bool FlagGiven(const std::string& name);
 
-// The statistics of a verification, four indented lines for a human summary.
-std::string VerificationStatistics(const VerificationSummary& summary);
+// The statistics of a verification, four or more indented lines for a human summary, with the
+// starts of the largest V error and of the largest excess over the limited LQR.
+std::string VerificationStatistics(const VerificationReport& report);
 // Per start (verification.csv) and summarised (JSON) outcomes of a verification; the JSON
 // carries a basis fit of it under basis_fit when one is given.
 std::string VerificationCsv(const VerificationReport& report, int num_states);
@@ -505,8 +506,8 @@ int ExportSavedModel(const Problem& problem, const SavedModel& saved, const std:
 
 // Beside --model a training flag (one of this layer's, other than the shared problem parameters
 // and those that act on a saved model: --model, --points, --out, --output_dir, --seed,
-// --verify_*, --fit_tolerance, --cost_gap_tolerance, kClosedLoopFlags) would be silently ignored. False, with
-// "--name: ..." in *error, for the first one set.
+// --verify_*, --fit_tolerance, --cost_gap_tolerance, kClosedLoopFlags) would be silently
+// ignored. False, with "--name: ..." in *error, for the first one set.
 bool RejectTrainingFlags(std::string* error);
 
 // V, grad V and u of a saved model at each state of the CSV file points, as CSV on out_path
@@ -748,7 +749,7 @@ int Main(int argc, char** argv, ProblemCli<Problem> cli = {}) {
       return Fail("--" + closed_loop + ": simulates the model's closed loop; evaluate (--points) "
                   "or verify (--verify_starts) it in another run");
     }
-    return SimulateSavedModel(problem, saved, cli.name + " closed loop");
+    return SimulateSavedModel(problem, saved, cli.name);
   }
   if (!flags.points.empty()) return EvaluateModel(problem, saved, flags.points, flags.out);
   VerificationOptions options;

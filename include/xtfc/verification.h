@@ -118,6 +118,13 @@ struct VerificationSummary {
   // by more than kCostTieTolerance relative.
   int learned_not_converged = 0;
   int learned_worse_than_lqr = 0;
+  // The largest (J_learned - J_lqr) / J_lqr over the verified starts whose learned loop converged:
+  // by how much "worse than LQR" is worse (negative where the learned loop is better everywhere).
+  double max_excess_over_lqr = kNaN;
+  // Where the largest V error and the largest excess over the LQR are: indices into the starts
+  // (the CSV's id), -1 without one.
+  int worst_value_start = -1;
+  int worst_excess_start = -1;
   double max_j_opt_error = kNaN;  // max of the optimiser's error estimate / J_opt
   double seconds = 0;
 };
