@@ -141,6 +141,41 @@ TEST(OptimizeTrajectory, GuessFromAnotherStartKeepsTheStart) {
   EXPECT_NEAR(a.cost, b.cost, 1e-6 * a.cost);
 }
 
+// A guess that leads to the optimum already known at x0 (here that optimum itself) stops after the
+// first mesh (same_as_known, that mesh's cost). Against a different known cost the solve runs
+// on, and a guess from another start converges to the same J_opt. The first mesh's optimum can
+// depend on the guess where the converged one does not (from the other start's trajectory it
+// differs beyond kSameFirstMeshOptimum here): the screen then saves nothing, and costs nothing.
+TEST(OptimizeTrajectory, KnownFirstMeshOptimumStopsThere) {
+  Pendulum problem;
+  problem.control_limits.type = ControlLimitType::kTanh;
+  const double x0[2] = {-1.2, 1.5};
+  const double neighbour[2] = {-0.6, 0.5};
+  const TrajectoryOptimizerOptions options;
+  const TrajectoryOptimum a = OptimizeTrajectory(problem, x0, options);
+  const TrajectoryOptimum other = OptimizeTrajectory(problem, neighbour, options);
+  ASSERT_TRUE(a.success && a.converged) << a.message;
+  ASSERT_TRUE(other.success) << other.message;
+  EXPECT_FALSE(a.same_as_known);
+  // Refinement moved J: the first mesh's optimum is not the converged one.
+  ASSERT_GT(std::abs(a.first_mesh_cost - a.cost), 1e-8 * a.cost);
+  const TrajectoryGuess own{a.t, a.x, a.u};
+  const TrajectoryOptimum same =
+      OptimizeTrajectory(problem, x0, options, &own, nullptr, &a.first_mesh_cost);
+  ASSERT_TRUE(same.success) << same.message;
+  EXPECT_TRUE(same.same_as_known);
+  EXPECT_FALSE(same.converged);
+  EXPECT_EQ(same.refinements, 0);
+  EXPECT_NEAR(same.cost, a.first_mesh_cost, kSameFirstMeshOptimum * a.first_mesh_cost);
+  const double unknown = 1.01 * a.first_mesh_cost;
+  const TrajectoryGuess guess{other.t, other.x, other.u};
+  const TrajectoryOptimum full =
+      OptimizeTrajectory(problem, x0, options, &guess, nullptr, &unknown);
+  ASSERT_TRUE(full.success && full.converged) << full.message;
+  EXPECT_FALSE(full.same_as_known);
+  EXPECT_NEAR(full.cost, a.cost, 1e-6 * a.cost);
+}
+
 // The square root of the tanh limit's cost: squares to ControlLaw::Cost at u = ubar tanh(q),
 // and is smooth through 0 (the series branch) and far into saturation.
 TEST(TanhCostRoot, SquaresToTheTanhLimitCost) {

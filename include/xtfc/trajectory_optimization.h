@@ -110,6 +110,12 @@ struct TrajectoryOptimum {
   double terminal_cost = 0;
   int ceres_iterations = 0;  // over every solve
   double seconds = 0;
+  // J on the first mesh, before any refinement or doubling. The first mesh depends on x0 and the
+  // options alone, so two solves from one start that agree here found the same local optimum.
+  double first_mesh_cost = std::numeric_limits<double>::quiet_NaN();
+  // The first mesh's optimum was the known one (OptimizeTrajectory's known_first_mesh_cost):
+  // the solve stopped there, and cost is that mesh's (success, not converged).
+  bool same_as_known = false;
   // The optimal trajectory on the last mesh: K + 1 nodes, row-major.
   std::vector<double> t;
   std::vector<double> x;  // (K + 1) x n
@@ -781,13 +787,22 @@ double LqrDecayTime(const Problem& problem, const LqrResult& lqr, const double* 
 
 }  // namespace internal
 
+// Relative difference of two first-mesh costs below which they are one local optimum: the inner
+// solves stop at relative changes of 1e-15, and two optima of a Maxwell set differ by far more
+// (1.3e-3 at the README's start).
+constexpr double kSameFirstMeshOptimum = 1e-9;
+
 // J_opt from x0 (see the header comment). guess, if given, replaces the clipped LQR start guess;
-// lqr, if given, is the problem's (SolveLqr(problem)), which is otherwise solved here.
+// lqr, if given, is the problem's (SolveLqr(problem)), which is otherwise solved here. With
+// known_first_mesh_cost, another solve's first_mesh_cost from the same x0 and options, the solve
+// stops after the first mesh when its optimum costs the same to kSameFirstMeshOptimum: a guess
+// that leads to the known optimum costs one coarse solve, not the refinements.
 template <typename Problem>
 TrajectoryOptimum OptimizeTrajectory(const Problem& problem, const double* x0,
                                      const TrajectoryOptimizerOptions& options,
                                      const TrajectoryGuess* guess = nullptr,
-                                     const LqrResult* given_lqr = nullptr) {
+                                     const LqrResult* given_lqr = nullptr,
+                                     const double* known_first_mesh_cost = nullptr) {
   constexpr int n = Problem::kNumStates;
   constexpr int m = Problem::kNumControls;
   const auto start_time = std::chrono::steady_clock::now();
@@ -865,6 +880,20 @@ TrajectoryOptimum OptimizeTrajectory(const Problem& problem, const double* x0,
   }
   const double tolerance = options.tolerance;
   double cost = current->Cost();
+  result.first_mesh_cost = cost;
+  if (known_first_mesh_cost != nullptr &&
+      std::abs(cost - *known_first_mesh_cost) <=
+          kSameFirstMeshOptimum * std::abs(*known_first_mesh_cost)) {
+    result.same_as_known = true;
+    result.cost = cost;
+    result.horizon = current->t().back();
+    result.num_intervals = current->num_intervals();
+    result.max_defect = current->MaxDefect();
+    result.success = true;
+    result.seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
+    return result;
+  }
   // Refine until the mesh no longer matters.
   for (int r = 0; r < options.max_refinements; ++r) {
     const std::vector<double> t = internal::RefineMesh(current->t());

@@ -294,16 +294,28 @@ constexpr int kGuessIntervals = 256;
 // opt's trajectory as a guess, every k-th node and the last, at most kGuessIntervals intervals.
 TrajectoryGuess ThinnedGuess(const TrajectoryOptimum& opt, int n, int m);
 
+// A start's optimum as continuation keeps it: its trajectory as a neighbour's guess, and its cost
+// on the first mesh, against which another guess's solve is screened.
+struct KeptOptimum {
+  TrajectoryGuess trajectory;
+  double first_mesh_cost = kNaN;
+};
+
+inline KeptOptimum Keep(const TrajectoryOptimum& opt, int n, int m) {
+  return KeptOptimum{ThinnedGuess(opt, n, m), opt.first_mesh_cost};
+}
+
 // Solves at x0 from guess and keeps a converged optimum lower than out->j_opt beyond its error
-// bar, recording the replaced one as out->other_optimum; returns whether it did (its trajectory,
-// thinned, in *kept).
+// bar, recording the replaced one as out->other_optimum; returns whether it did (*kept then holds
+// the new optimum). A guess that leads to *kept's optimum stops after the first mesh.
 template <typename Problem>
 bool ReoptimizeFrom(const Problem& problem, const LqrResult& lqr, const TrajectoryGuess& guess,
                     const VerificationOptions& options, StartVerification* out,
-                    TrajectoryGuess* kept) {
+                    KeptOptimum* kept) {
   const TrajectoryOptimum better =
-      OptimizeTrajectory(problem, out->x0.data(), options.optimizer, &guess, &lqr);
-  if (!better.success || !better.converged) return false;
+      OptimizeTrajectory(problem, out->x0.data(), options.optimizer, &guess, &lqr,
+                         std::isnan(kept->first_mesh_cost) ? nullptr : &kept->first_mesh_cost);
+  if (better.same_as_known || !better.success || !better.converged) return false;
   const double bar = 2 * std::max(out->j_opt_error, better.error_estimate) +
                      kCostTieTolerance * out->j_opt;
   if (!(better.cost < out->j_opt - bar)) return false;
@@ -313,16 +325,16 @@ bool ReoptimizeFrom(const Problem& problem, const LqrResult& lqr, const Trajecto
   out->horizon = better.horizon;
   out->intervals = better.num_intervals;
   SetGaps(out);
-  *kept = ThinnedGuess(better, Problem::kNumStates, Problem::kNumControls);
+  *kept = Keep(better, Problem::kNumStates, Problem::kNumControls);
   return true;
 }
 
-// optimum, if given, gets the start's optimal trajectory (thinned) for continuation.
+// optimum, if given, gets the start's optimum for continuation.
 template <typename Problem>
 StartVerification VerifyStart(const Problem& problem, const Policy<Problem>& policy,
                               const LqrResult& lqr, const double* x0,
                               const VerificationOptions& options,
-                              TrajectoryGuess* optimum = nullptr) {
+                              KeptOptimum* optimum = nullptr) {
   constexpr int n = Problem::kNumStates;
   constexpr int m = Problem::kNumControls;
   const auto start_time = std::chrono::steady_clock::now();
@@ -355,8 +367,10 @@ StartVerification VerifyStart(const Problem& problem, const Policy<Problem>& pol
     if (cheaper || (options.learned_guess && learned_cost.finite)) {
       const TrajectoryGuess guess =
           GuessFrom(SimulateOnMesh(problem, learned, x0, opt.t, options.substeps, bound));
+      // A guess that leads back to the first solve's optimum stops after the first mesh.
       TrajectoryOptimum better =
-          OptimizeTrajectory(problem, x0, options.optimizer, &guess, &lqr);
+          OptimizeTrajectory(problem, x0, options.optimizer, &guess, &lqr,
+                             opt.success ? &opt.first_mesh_cost : nullptr);
       const double bar = cheaper ? 0 : 2 * opt.error_estimate + kCostTieTolerance * opt.cost;
       const double apart = 2 * std::max(opt.error_estimate, better.error_estimate) +
                            kCostTieTolerance * opt.cost;
@@ -364,7 +378,7 @@ StartVerification VerifyStart(const Problem& problem, const Policy<Problem>& pol
           std::abs(better.cost - opt.cost) > apart) {
         out.other_optimum = std::max(better.cost, opt.cost);
       }
-      if (better.success && better.cost < opt.cost - bar) {
+      if (!better.same_as_known && better.success && better.cost < opt.cost - bar) {
         opt = std::move(better);
         out.reoptimized = true;
       }
@@ -382,7 +396,7 @@ StartVerification VerifyStart(const Problem& problem, const Policy<Problem>& pol
     out.j_lqr = lqr_cost.cost;
     out.lqr_converged = lqr_cost.converged;
     SetGaps(&out);
-    if (optimum != nullptr) *optimum = ThinnedGuess(opt, n, m);
+    if (optimum != nullptr) *optimum = Keep(opt, n, m);
   }
   out.seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
@@ -415,7 +429,7 @@ VerificationReport Verify(const Problem& problem, const ValueModel& model,
   }
   const Policy<Problem> policy(problem, model);
   const bool continuation = options.neighbours > 0 && count > 1;
-  std::vector<TrajectoryGuess> optima(continuation ? count : 0);
+  std::vector<internal::KeptOptimum> optima(continuation ? count : 0);
   const int threads = std::max(1, std::min(options.num_threads, count));
   internal::ForEachStart(count, threads, [&](int s) {
     report.starts[s] = internal::VerifyStart(problem, policy, lqr, starts.row(s).data(), options,
@@ -428,7 +442,7 @@ VerificationReport Verify(const Problem& problem, const ValueModel& model,
     for (int pass = 0; pass < options.continuation_passes; ++pass) {
       // Each pass reads the last pass's optima and writes new ones, so its result does not
       // depend on the order or the threads.
-      const std::vector<TrajectoryGuess> last = optima;
+      const std::vector<internal::KeptOptimum> last = optima;
       const std::vector<StartVerification> before = report.starts;
       std::vector<char> now(count, 0);
       internal::ForEachStart(count, threads, [&](int s) {
@@ -439,8 +453,8 @@ VerificationReport Verify(const Problem& problem, const ValueModel& model,
         const auto solve_start = std::chrono::steady_clock::now();
         for (int k : near[s]) {
           if (!moved[k] || !verified(k)) continue;
-          if (internal::ReoptimizeFrom(problem, lqr, last[k], options, &report.starts[s],
-                                       &optima[s])) {
+          if (internal::ReoptimizeFrom(problem, lqr, last[k].trajectory, options,
+                                       &report.starts[s], &optima[s])) {
             report.starts[s].continued = true;
             now[s] = 1;
           }
