@@ -117,28 +117,35 @@ TEST(OptimizeTrajectory, SameOptimumFromAnotherGuess) {
   EXPECT_NEAR(a.cost, b.cost, 1e-6 * a.cost);
 }
 
+// The tanh-limited pendulum's optima from x0 and from a neighbour whose cost is far from x0's.
+class PendulumOptima : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    problem_.control_limits.type = ControlLimitType::kTanh;
+    a_ = OptimizeTrajectory(problem_, x0_, options_);
+    other_ = OptimizeTrajectory(problem_, neighbour_, options_);
+    ASSERT_TRUE(a_.success && a_.converged) << a_.message;
+    ASSERT_TRUE(other_.success) << other_.message;
+    ASSERT_GT(std::abs(a_.cost - other_.cost), 0.1 * a_.cost);
+  }
+  TrajectoryGuess NeighbourGuess() const { return {other_.t, other_.x, other_.u}; }
+
+  Pendulum problem_;
+  const double x0_[2] = {-1.2, 1.5};
+  const double neighbour_[2] = {-0.6, 0.5};
+  const TrajectoryOptimizerOptions options_;
+  TrajectoryOptimum a_, other_;
+};
+
 // A guess from another start (a neighbour's optimum, as in continuation along a line) warm-starts
 // the solve but does not move its start: node 0 is x0 and J_opt is x0's.
-TEST(OptimizeTrajectory, GuessFromAnotherStartKeepsTheStart) {
-  Pendulum problem;
-  problem.control_limits.type = ControlLimitType::kTanh;
-  const double x0[2] = {-1.2, 1.5};
-  const double neighbour[2] = {-0.6, 0.5};
-  const TrajectoryOptimizerOptions options;
-  const TrajectoryOptimum a = OptimizeTrajectory(problem, x0, options);
-  const TrajectoryOptimum other = OptimizeTrajectory(problem, neighbour, options);
-  ASSERT_TRUE(a.success) << a.message;
-  ASSERT_TRUE(other.success) << other.message;
-  ASSERT_GT(std::abs(a.cost - other.cost), 0.1 * a.cost);
-  TrajectoryGuess guess;
-  guess.t = other.t;
-  guess.x = other.x;
-  guess.u = other.u;
-  const TrajectoryOptimum b = OptimizeTrajectory(problem, x0, options, &guess);
+TEST_F(PendulumOptima, GuessFromAnotherStartKeepsTheStart) {
+  const TrajectoryGuess guess = NeighbourGuess();
+  const TrajectoryOptimum b = OptimizeTrajectory(problem_, x0_, options_, &guess);
   ASSERT_TRUE(b.success) << b.message;
-  EXPECT_EQ(b.x[0], x0[0]);
-  EXPECT_EQ(b.x[1], x0[1]);
-  EXPECT_NEAR(a.cost, b.cost, 1e-6 * a.cost);
+  EXPECT_EQ(b.x[0], x0_[0]);
+  EXPECT_EQ(b.x[1], x0_[1]);
+  EXPECT_NEAR(a_.cost, b.cost, 1e-6 * a_.cost);
 }
 
 // A guess that leads to the optimum already known at x0 (here that optimum itself) stops after the
@@ -146,34 +153,25 @@ TEST(OptimizeTrajectory, GuessFromAnotherStartKeepsTheStart) {
 // on, and a guess from another start converges to the same J_opt. The first mesh's optimum can
 // depend on the guess where the converged one does not (from the other start's trajectory it
 // differs beyond kSameFirstMeshOptimum here): the screen then saves nothing, and costs nothing.
-TEST(OptimizeTrajectory, KnownFirstMeshOptimumStopsThere) {
-  Pendulum problem;
-  problem.control_limits.type = ControlLimitType::kTanh;
-  const double x0[2] = {-1.2, 1.5};
-  const double neighbour[2] = {-0.6, 0.5};
-  const TrajectoryOptimizerOptions options;
-  const TrajectoryOptimum a = OptimizeTrajectory(problem, x0, options);
-  const TrajectoryOptimum other = OptimizeTrajectory(problem, neighbour, options);
-  ASSERT_TRUE(a.success && a.converged) << a.message;
-  ASSERT_TRUE(other.success) << other.message;
-  EXPECT_FALSE(a.same_as_known);
+TEST_F(PendulumOptima, KnownFirstMeshOptimumStopsThere) {
+  EXPECT_FALSE(a_.same_as_known);
   // Refinement moved J: the first mesh's optimum is not the converged one.
-  ASSERT_GT(std::abs(a.first_mesh_cost - a.cost), 1e-8 * a.cost);
-  const TrajectoryGuess own{a.t, a.x, a.u};
+  ASSERT_GT(std::abs(a_.first_mesh_cost - a_.cost), 1e-8 * a_.cost);
+  const TrajectoryGuess own{a_.t, a_.x, a_.u};
   const TrajectoryOptimum same =
-      OptimizeTrajectory(problem, x0, options, &own, nullptr, &a.first_mesh_cost);
+      OptimizeTrajectory(problem_, x0_, options_, &own, nullptr, &a_.first_mesh_cost);
   ASSERT_TRUE(same.success) << same.message;
   EXPECT_TRUE(same.same_as_known);
   EXPECT_FALSE(same.converged);
   EXPECT_EQ(same.refinements, 0);
-  EXPECT_NEAR(same.cost, a.first_mesh_cost, kSameFirstMeshOptimum * a.first_mesh_cost);
-  const double unknown = 1.01 * a.first_mesh_cost;
-  const TrajectoryGuess guess{other.t, other.x, other.u};
+  EXPECT_NEAR(same.cost, a_.first_mesh_cost, kSameFirstMeshOptimum * a_.first_mesh_cost);
+  const double unknown = 1.01 * a_.first_mesh_cost;
+  const TrajectoryGuess guess = NeighbourGuess();
   const TrajectoryOptimum full =
-      OptimizeTrajectory(problem, x0, options, &guess, nullptr, &unknown);
+      OptimizeTrajectory(problem_, x0_, options_, &guess, nullptr, &unknown);
   ASSERT_TRUE(full.success && full.converged) << full.message;
   EXPECT_FALSE(full.same_as_known);
-  EXPECT_NEAR(full.cost, a.cost, 1e-6 * a.cost);
+  EXPECT_NEAR(full.cost, a_.cost, 1e-6 * a_.cost);
 }
 
 // The square root of the tanh limit's cost: squares to ControlLaw::Cost at u = ubar tanh(q),
