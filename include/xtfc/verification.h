@@ -13,7 +13,8 @@
 //
 // The optimum is local. The optimiser runs again from the learned closed loop's trajectory and
 // the better optimum is kept (`reoptimized`); the value function is then only a start guess,
-// never part of the optimum.
+// never part of the optimum. With options.neighbours each start is also solved from its nearest
+// starts' optimal trajectories (continuation, `continued`).
 //
 //   xtfc::PointMatrix starts = xtfc::SpreadPoints(lower, upper, 44, seed);  // corners first
 //   xtfc::VerificationReport report = xtfc::Verify(problem, model, starts, options);
