@@ -257,10 +257,12 @@ VerificationSummary Summarize(const std::vector<StartVerification>& starts) {
   return s;
 }
 
-TrajectoryGuess ThinnedGuess(const TrajectoryOptimum& opt, int n, int m) {
-  TrajectoryGuess guess;
+KeptOptimum Keep(const TrajectoryOptimum& opt, int n, int m) {
+  KeptOptimum kept;
+  kept.first_mesh_cost = opt.first_mesh_cost;
+  TrajectoryGuess& guess = kept.trajectory;
   const int nodes = static_cast<int>(opt.t.size());
-  if (nodes < 2) return guess;
+  if (nodes < 2) return kept;
   const int stride = (nodes - 1 + kGuessIntervals - 1) / kGuessIntervals;
   for (int k = 0;; k = std::min(k + stride, nodes - 1)) {
     guess.t.push_back(opt.t[k]);
@@ -268,7 +270,7 @@ TrajectoryGuess ThinnedGuess(const TrajectoryOptimum& opt, int n, int m) {
     guess.u.insert(guess.u.end(), opt.u.begin() + k * m, opt.u.begin() + (k + 1) * m);
     if (k == nodes - 1) break;
   }
-  return guess;
+  return kept;
 }
 
 std::vector<std::vector<int>> NearestStarts(const PointMatrix& starts, int k) {

@@ -878,6 +878,16 @@ TrajectoryOptimum OptimizeTrajectory(const Problem& problem, const double* x0,
     make_guess(t, &x, &u);
     if (!solve(t, x, u, {}, {}, &current)) return result;
   }
+  // What a successful return reports of the current mesh.
+  auto finish = [&]() {
+    result.cost = current->Cost(&result.terminal_cost);
+    result.horizon = current->t().back();
+    result.num_intervals = current->num_intervals();
+    result.max_defect = current->MaxDefect();
+    result.success = true;
+    result.seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
+  };
   const double tolerance = options.tolerance;
   double cost = current->Cost();
   result.first_mesh_cost = cost;
@@ -885,13 +895,7 @@ TrajectoryOptimum OptimizeTrajectory(const Problem& problem, const double* x0,
       std::abs(cost - *known_first_mesh_cost) <=
           kSameFirstMeshOptimum * std::abs(*known_first_mesh_cost)) {
     result.same_as_known = true;
-    result.cost = cost;
-    result.horizon = current->t().back();
-    result.num_intervals = current->num_intervals();
-    result.max_defect = current->MaxDefect();
-    result.success = true;
-    result.seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
+    finish();
     return result;
   }
   // Refine until the mesh no longer matters.
@@ -937,10 +941,7 @@ TrajectoryOptimum OptimizeTrajectory(const Problem& problem, const double* x0,
     ++result.horizon_doublings;
     if (result.horizon_change <= tolerance * cost) break;
   }
-  result.cost = current->Cost(&result.terminal_cost);
-  result.horizon = current->t().back();
-  result.num_intervals = current->num_intervals();
-  result.max_defect = current->MaxDefect();
+  finish();
   const double step_change = std::isnan(result.step_change) ? 0.0 : result.step_change;
   const double horizon_change = std::isnan(result.horizon_change) ? 0.0 : result.horizon_change;
   result.error_estimate = step_change + horizon_change;
@@ -949,9 +950,6 @@ TrajectoryOptimum OptimizeTrajectory(const Problem& problem, const double* x0,
   result.t = current->t();
   result.x = current->x();
   result.u = current->u();
-  result.success = true;
-  result.seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
   return result;
 }
 

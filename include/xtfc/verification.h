@@ -28,6 +28,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -292,9 +293,6 @@ inline void SetGaps(StartVerification* out) {
 // first mesh, onto which a guess is interpolated, has options.optimizer.num_intervals (100).
 constexpr int kGuessIntervals = 256;
 
-// opt's trajectory as a guess, every k-th node and the last, at most kGuessIntervals intervals.
-TrajectoryGuess ThinnedGuess(const TrajectoryOptimum& opt, int n, int m);
-
 // A start's optimum as continuation keeps it: its trajectory as a neighbour's guess, and its cost
 // on the first mesh, against which another guess's solve is screened.
 struct KeptOptimum {
@@ -302,9 +300,8 @@ struct KeptOptimum {
   double first_mesh_cost = kNaN;
 };
 
-inline KeptOptimum Keep(const TrajectoryOptimum& opt, int n, int m) {
-  return KeptOptimum{ThinnedGuess(opt, n, m), opt.first_mesh_cost};
-}
+// opt as kept: its trajectory every k-th node and the last, at most kGuessIntervals intervals.
+KeptOptimum Keep(const TrajectoryOptimum& opt, int n, int m);
 
 // Solves at x0 from guess and keeps a converged optimum lower than out->j_opt beyond its error
 // bar, recording the replaced one as out->other_optimum; returns whether it did (*kept then holds
@@ -438,34 +435,40 @@ VerificationReport Verify(const Problem& problem, const ValueModel& model,
   });
   if (continuation) {
     const std::vector<std::vector<int>> near = internal::NearestStarts(starts, options.neighbours);
+    // Continuation only replaces a verified optimum by another, so this holds through the passes.
+    std::vector<char> verified(count);
+    for (int s = 0; s < count; ++s) {
+      verified[s] = report.starts[s].optimizer_success && report.starts[s].optimizer_converged;
+    }
     // Which starts' optima moved in the last pass: all of them before the first.
     std::vector<char> moved(count, 1);
     for (int pass = 0; pass < options.continuation_passes; ++pass) {
-      // Each pass reads the last pass's optima and writes new ones, so its result does not
-      // depend on the order or the threads.
-      const std::vector<internal::KeptOptimum> last = optima;
-      const std::vector<StartVerification> before = report.starts;
-      std::vector<char> now(count, 0);
+      // Each pass reads the last pass's optima and collects the new ones apart, so its result
+      // does not depend on the order or the threads.
+      std::vector<std::optional<internal::KeptOptimum>> updated(count);
       internal::ForEachStart(count, threads, [&](int s) {
-        const auto verified = [&](int k) {
-          return before[k].optimizer_success && before[k].optimizer_converged;
-        };
-        if (!verified(s)) return;
+        if (!verified[s]) return;
         const auto solve_start = std::chrono::steady_clock::now();
+        internal::KeptOptimum mine = optima[s];
         for (int k : near[s]) {
-          if (!moved[k] || !verified(k)) continue;
-          if (internal::ReoptimizeFrom(problem, lqr, last[k].trajectory, options,
-                                       &report.starts[s], &optima[s])) {
+          if (!moved[k] || !verified[k]) continue;
+          if (internal::ReoptimizeFrom(problem, lqr, optima[k].trajectory, options,
+                                       &report.starts[s], &mine)) {
             report.starts[s].continued = true;
-            now[s] = 1;
+            updated[s] = mine;
           }
         }
         report.starts[s].seconds += std::chrono::duration<double>(
                                         std::chrono::steady_clock::now() - solve_start)
                                         .count();
       });
-      moved = now;
-      if (std::find(moved.begin(), moved.end(), 1) == moved.end()) break;
+      bool any = false;
+      for (int s = 0; s < count; ++s) {
+        moved[s] = updated[s].has_value();
+        if (moved[s]) optima[s] = std::move(*updated[s]);
+        any = any || moved[s];
+      }
+      if (!any) break;
     }
   }
   report.summary = internal::Summarize(report.starts);
