@@ -495,7 +495,8 @@ nlohmann::json ClosedLoopJson(const ClosedLoopReport& c, const SimulationOptions
           {"median_cost_gap", NumberOrNull(true, c.median_cost_gap)},
           {"mean_cost_ratio_vs_lqr", NumberOrNull(true, c.mean_cost_ratio_vs_lqr)},
           {"lqr_converged_fraction", NumberOrNull(true, c.lqr_converged_fraction)},
-          {"worse_than_lqr", c.worse_than_lqr}};
+          {"worse_than_lqr", c.worse_than_lqr},
+          {"max_excess_over_lqr", NumberOrNull(true, c.max_excess_over_lqr)}};
 }
 
 // What the closed loop from the starts says against V and the limited LQR: one message per
@@ -513,6 +514,7 @@ std::vector<std::string> ClosedLoopVerdicts(const ClosedLoopReport& c) {
   if (c.worse_than_lqr > 0) {
     out << "the learned closed loop does worse than the limited LQR controller from "
         << c.worse_than_lqr << " of " << c.trajectories << " starts";
+    if (c.max_excess_over_lqr > 0) out << ", by at most " << c.max_excess_over_lqr << " of J_lqr";
     messages.push_back(out.str());
   }
   return messages;
@@ -1888,7 +1890,11 @@ std::string ClosedLoopText(const ClosedLoopReport& c, const SimulationOptions& s
       << "  control violation  " << c.max_control_violation << "\n"
       << "  median |J - V|/V   " << c.median_cost_gap << "\n"
       << "  mean J / J_lqr     " << c.mean_cost_ratio_vs_lqr << " (worse than LQR from "
-      << c.worse_than_lqr << ")\n";
+      << c.worse_than_lqr;
+  if (c.worse_than_lqr > 0 && c.max_excess_over_lqr > 0) {
+    out << ", by at most " << c.max_excess_over_lqr << " of J_lqr";
+  }
+  out << ")\n";
   // Costs count x(T)^T P x(T) for what is left, so the gaps hold; "converged 0%" would not.
   if (c.converged_fraction == 0 && c.lqr_converged_fraction == 0 && lqr.success &&
       lqr.slowest_rate > 0) {

@@ -516,15 +516,21 @@ TEST_F(DriverTest, DetumblingAccuracyAndClosedLoop) {
   // Under the torque box the domain's fit loses closed-loop runs from two corners: the first
   // region round removes those losses, so it is kept although the median gap grows (the
   // training-region rule). The fit stays loose (HJB rms ~8% of r at the kinks of the clip), and
-  // the driver says so and exits 4, with every closed-loop start converging. (At the driver's
-  // earlier size, where the rule was measured; its defaults take 5x longer.)
+  // from a few starts its closed loop, converging from every one, costs a little more than the
+  // limited LQR's: the driver says both and exits 5. (At the driver's earlier size, where the
+  // rule was measured; its defaults take 5x longer.)
   r = Run(XTFC_DETUMBLING,
           "--u_max=0.5 --num_hidden=300 --num_points=2000 --weight_scale=0.5 "
           "--residual_weighting=uniform --output_dir=" + (dir_ / "limited").string());
-  ASSERT_EQ(r.code, 4) << r.err;
+  ASSERT_EQ(r.code, 5) << r.err;
   EXPECT_NE(r.err.find("verdict: loose fit"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("verdict: the learned closed loop does worse than the limited LQR"),
+            std::string::npos)
+      << r.err;
   j = Summary(dir_ / "limited");
-  EXPECT_EQ(j["verdict"]["exit_code"], 4);
+  EXPECT_EQ(j["verdict"]["exit_code"], 5);
+  EXPECT_GT(j["closed_loop"]["worse_than_lqr"].get<int>(), 0);
+  EXPECT_GT(j["closed_loop"]["max_excess_over_lqr"].get<double>(), 0);
   EXPECT_EQ(j["training_region"]["rounds"], 2) << j["training_region"]["note"];
   EXPECT_EQ(j["training_region"]["closed_loop_diverged"], 0);
   EXPECT_EQ(j["training_region"]["closed_loop_unsettled"], 0);
@@ -736,6 +742,7 @@ TEST_F(DriverTest, SavedModelsClosedLoopFromAStart) {
   const nlohmann::json j = nlohmann::json::parse(Slurp(dir_ / "driver" / "closed_loop.json"));
   EXPECT_EQ(j["trajectories"], 3);
   EXPECT_EQ(j["worse_than_lqr"], 0);
+  EXPECT_LE(j["max_excess_over_lqr"].get<double>(), 1e-6);
   EXPECT_EQ(j["converged_fraction"], 1.0);
   // V* is the LQR value here, so the realised cost matches V to the integration's accuracy.
   EXPECT_LE(j["median_cost_gap"].get<double>(), 1e-4);

@@ -72,6 +72,24 @@ TEST(MonteCarlo, LearnedDoubleIntegratorMatchesExactAndLqr) {
   EXPECT_LT(mc.report.median_cost_gap, 1e-4);
 }
 
+// A learned loop a little off the LQR gain costs a little more than the LQR loop. It is counted
+// as worse once that excess is above what the integration can leave (ten times its tolerances),
+// and not below: from the box's corners, with V = 1.03 x^T P x the excess is 2.6e-4 and 3.9e-4 of
+// J, over ten times the margin; with V = 1.0003 x^T P x it is 4e-8.
+TEST(MonteCarlo, CountsASmallExcessOverTheLqrAsWorse) {
+  const DoubleIntegrator problem;
+  const PointMatrix starts = SpreadPoints(problem.domain.lower, problem.domain.upper, 4, 1);
+  SimulationOptions options;
+  options.horizon = 30;
+  for (const double s : {1.03, 1.0003}) {
+    const MonteCarloResult mc =
+        RunMonteCarlo(problem, testing::ScaledLqrValue(problem, s), starts, options);
+    EXPECT_EQ(mc.report.worse_than_lqr, s > 1.01 ? 4 : 0) << s;
+    EXPECT_GT(mc.report.max_excess_over_lqr, s > 1.01 ? 3e-4 : 0) << s;
+    EXPECT_LT(mc.report.max_excess_over_lqr, s > 1.01 ? 5e-4 : 1e-6) << s;
+  }
+}
+
 // Over a horizon far too short for the runs to come home, V still agrees with its closed loop:
 // what is left at the horizon is counted at x(T)^T P x(T), which here is V* itself.
 TEST(MonteCarlo, ShortHorizonCountsWhatIsLeft) {

@@ -88,6 +88,15 @@ ValueModel RandomModel(const Problem& problem, int num_hidden, uint64_t seed) {
   return model;
 }
 
+// A model whose V is exactly s x^T P x: the LQR value scaled by s (beta = 0).
+template <typename Problem>
+ValueModel ScaledLqrValue(const Problem& problem, double s) {
+  ValueModel model(ValueModelOptions(), Eigen::VectorXd::Ones(Problem::kNumStates));
+  const Linearization lin = Linearize(problem);
+  model.set_quadratic(s * SolveLqr(lin.a, lin.b, lin.q, lin.r).p);
+  return model;
+}
+
 template <typename Problem>
 PointMatrix RandomPoints(const Problem& problem, int count, uint64_t seed) {
   return SamplePoints(Sampling::kUniform, problem.domain.lower, problem.domain.upper, count, seed);

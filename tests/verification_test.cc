@@ -12,14 +12,7 @@
 namespace xtfc {
 namespace {
 
-// A model whose V is exactly s x^T P x: the LQR value scaled by s (beta = 0).
-template <typename Problem>
-ValueModel ScaledLqrValue(const Problem& problem, double s) {
-  ValueModel model(ValueModelOptions(), Eigen::VectorXd::Ones(Problem::kNumStates));
-  const Linearization lin = Linearize(problem);
-  model.set_quadratic(s * SolveLqr(lin.a, lin.b, lin.q, lin.r).p);
-  return model;
-}
+using testing::ScaledLqrValue;
 
 // The double integrator's V* is the LQR value: the exact model verifies to the optimiser's
 // accuracy, and its closed loop is the optimal (and the LQR) one.

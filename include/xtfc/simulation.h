@@ -184,12 +184,17 @@ struct ClosedLoopReport {
   double lqr_converged_fraction = std::numeric_limits<double>::quiet_NaN();
   double mean_cost_ratio_vs_lqr = std::numeric_limits<double>::quiet_NaN();  // mean J / J_lqr
   // Starts where the learned closed loop did not converge, or costs more than the LQR one by
-  // over kWorseThanLqrMargin relative (0 where LQR is not available).
+  // over WorseThanLqrMargin (0 where LQR is not available).
   int worse_than_lqr = 0;
+  // max over starts where both loops came home of (J - J_lqr) / J_lqr (NaN where none did).
+  double max_excess_over_lqr = std::numeric_limits<double>::quiet_NaN();
 };
 
-// Above the integration error of the closed-loop costs at SimulationOptions' tolerances.
-constexpr double kWorseThanLqrMargin = 1e-3;
+// Ten times what the integration's tolerances let a run's cost be off by: a smaller excess of the
+// learned loop's cost over the LQR one's could be the integrator's, a larger one is the policy's.
+inline double WorseThanLqrMargin(const SimulationOptions& options, double lqr_cost) {
+  return 10 * (options.abs_tolerance + options.rel_tolerance * std::abs(lqr_cost));
+}
 
 struct MonteCarloResult {
   ClosedLoopReport report;
@@ -267,7 +272,11 @@ MonteCarloResult RunMonteCarlo(const Problem& problem, const ValueModel& model,
                                                  options.convergence_tolerance;
       const bool home = final_norm <= options.convergence_tolerance;
       report.worse_than_lqr +=
-          lqr_home && (!home || cost > lqr_cost * (1 + kWorseThanLqrMargin));
+          lqr_home && (!home || cost > lqr_cost + WorseThanLqrMargin(options, lqr_cost));
+      if (lqr_home && home && lqr_cost > 0) {
+        const double excess = (cost - lqr_cost) / lqr_cost;
+        if (!(excess <= report.max_excess_over_lqr)) report.max_excess_over_lqr = excess;
+      }
     }
     if (exact) result.exact.push_back(Simulate(problem, exact, x0, options));
   }
