@@ -49,13 +49,16 @@ int ToolMain() {
   if (!closed_loop.empty() && !FLAGS_out.empty()) {
     return Fail("--out: only with --points (the closed loop writes to --output_dir)");
   }
+  if (!FLAGS_points.empty() && FlagGiven("output_dir")) {
+    return Fail("--output_dir: not with --points, which writes to --out (or standard output)");
+  }
   std::string error;
-  if (!RejectExportFlags(&error)) return Fail(error);
+  if (!RejectExportFlags(&error, "xtfc_eval")) return Fail(error);
   return RunOnSavedModel(FLAGS_model, [&](const auto& problem, const SavedModel& saved) {
     if (!closed_loop.empty()) {
       return SimulateSavedModel(problem, saved, "xtfc_eval " + saved.problem);
     }
-    return EvaluateModel(problem, saved, FLAGS_points, FLAGS_out);
+    return EvaluateModel(problem, saved, FLAGS_model, FLAGS_points, FLAGS_out);
   });
 }
 

@@ -16,6 +16,7 @@
 #include <iomanip>
 #include <iostream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "gflags/gflags.h"
@@ -38,17 +39,32 @@ DECLARE_int32(verify_neighbours);
 namespace xtfc::cli {
 namespace {
 
+// As many starts as a driver's --verify_starts allows.
+constexpr int kMaxStarts = 100000;
+
 template <typename Problem>
 int VerifyModel(const Problem& problem, const SavedModel& saved) {
   constexpr int n = Problem::kNumStates;
   std::string error;
   PointMatrix starts;
   if (!FLAGS_starts.empty()) {
+    if (FlagGiven("num_starts")) return Fail("--num_starts: not with --starts, which lists them");
     std::vector<std::string> names;
     if (!ReadStates("starts", FLAGS_starts, n, &starts, &names, &error)) return Fail(error);
+    if (starts.rows() > kMaxStarts) {
+      return Fail("--starts: " + std::to_string(starts.rows()) + " rows, over " +
+                  std::to_string(kMaxStarts));
+    }
+    for (int r = 0; r < starts.rows(); ++r) {
+      if (starts.row(r).isZero(0)) {
+        // J_opt = V = 0 there: no relative error is defined.
+        return Fail("--starts: row " + std::to_string(r + 1) +
+                    " is the origin, the equilibrium; give starts away from it");
+      }
+    }
   } else {
-    if (FLAGS_num_starts < 1 || FLAGS_num_starts > 100000) {
-      return Fail("--num_starts: must be in [1, 100000], got " +
+    if (FLAGS_num_starts < 1 || FLAGS_num_starts > kMaxStarts) {
+      return Fail("--num_starts: must be in [1, " + std::to_string(kMaxStarts) + "], got " +
                   std::to_string(FLAGS_num_starts));
     }
     starts = SpreadPoints(saved.domain_lower, saved.domain_upper, FLAGS_num_starts,
@@ -76,10 +92,21 @@ int VerifyModel(const Problem& problem, const SavedModel& saved) {
   return ReportVerification("xtfc_verify " + saved.problem, report, options, n, &saved);
 }
 
+// The drivers' names for what xtfc_verify's own flags set.
+constexpr std::pair<const char*, const char*> kDriverFlags[] = {
+    {"verify_starts", "--num_starts or --starts"},
+    {"verify_threads", "--threads"},
+    {"verify_tolerance", "--tolerance"}};
+
 int ToolMain() {
   std::string error;
-  if (!RejectExportFlags(&error) || !RejectClosedLoopFlags("xtfc_verify", &error)) {
+  if (!RejectExportFlags(&error, "xtfc_verify") || !RejectClosedLoopFlags("xtfc_verify", &error)) {
     return Fail(error);
+  }
+  for (const auto& [flag, own] : kDriverFlags) {
+    if (FlagGiven(flag)) {
+      return Fail(std::string("--") + flag + ": a driver's flag; xtfc_verify's is " + own);
+    }
   }
   return RunOnSavedModel(FLAGS_model, [](const auto& problem, const SavedModel& saved) {
     return VerifyModel(problem, saved);

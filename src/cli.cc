@@ -529,6 +529,8 @@ struct Verdict {
 
 // More closed-loop runs than anyone reads; also keeps 1 + count and the sample buffers in range.
 constexpr int kMaxTrajectories = 1000000;
+// Closed-loop samples kept in memory and written to trajectories.csv, over all runs.
+constexpr double kMaxRecordedSamples = 1e7;
 
 // V's rounding bound, relative to max |V|, above which a driver warns.
 constexpr double kRoundingWarning = 1e-6;
@@ -1203,10 +1205,13 @@ bool ExportOptionsFromFlags(CExportOptions* options, std::string* error) {
   return true;
 }
 
-bool RejectExportFlags(std::string* error) {
+bool RejectExportFlags(std::string* error, const std::string& tool) {
   for (const char* name : {"export_c", "prefix", "input_matrix"}) {
     if (FlagGiven(name)) {
-      *error = std::string("--") + name + ": exports a saved model: give --model=M --export_c";
+      *error = std::string("--") + name +
+               (tool.empty() ? ": exports a saved model: give --model=M --export_c"
+                             : ": " + tool + " does not export; xtfc_export --model=M or the "
+                               "model's driver (--model=M --export_c) does");
       return false;
     }
   }
@@ -1689,12 +1694,28 @@ bool SimulationFromFlags(SimulationOptions* options, std::string* error, const L
   options->rel_tolerance = FLAGS_ode_rel_tolerance;
   options->convergence_tolerance = FLAGS_convergence_tolerance;
   if (FLAGS_output_step < 0 || std::isnan(FLAGS_output_step)) {
-    *error = "--output_step: must be non-negative";
+    std::ostringstream out;
+    out << "--output_step: must be a non-negative number (0: the horizon / 200), got "
+        << FLAGS_output_step;
+    *error = out.str();
     return false;
   }
   std::string reason;
   if (!options->IsValid(&reason)) {
     *error = "--" + reason;
+    return false;
+  }
+  // Every start's runs (learned, LQR and exact) are kept at every output step. (A count out of
+  // range is StartsFromFlags' to report.)
+  const double starts = 1.0 + FLAGS_mc_trajectories;
+  const double samples = 3 * starts * (options->horizon / options->output_step);
+  if (FLAGS_mc_trajectories >= 0 && FLAGS_mc_trajectories <= kMaxTrajectories &&
+      samples > kMaxRecordedSamples) {
+    std::ostringstream out;
+    out << "--output_step: " << options->output_step << " over a horizon of " << options->horizon
+        << " s from " << starts << " starts records about " << samples << " samples, over "
+        << kMaxRecordedSamples << "; give a larger --output_step or fewer --mc_trajectories";
+    *error = out.str();
     return false;
   }
   return true;
@@ -1705,6 +1726,15 @@ bool VerificationFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& 
   if (FLAGS_verify_starts < 0 || FLAGS_verify_starts > 100000) {
     *error = "--verify_starts: must be in [0, 100000], got " + std::to_string(FLAGS_verify_starts);
     return false;
+  }
+  if (FLAGS_verify_starts == 0) {
+    for (const char* flag :
+         {"verify_threads", "verify_tolerance", "verify_learned_guess", "verify_neighbours"}) {
+      if (FlagGiven(flag)) {
+        *error = std::string("--") + flag + ": sets the verification, which --verify_starts=N runs";
+        return false;
+      }
+    }
   }
   options->num_threads = FLAGS_verify_threads;
   options->optimizer.tolerance = FLAGS_verify_tolerance;
@@ -1749,6 +1779,11 @@ bool StartsFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
       *error = "--x0: values must be finite";
       return false;
     }
+    if (x0.isZero(0)) {
+      // V(0) = J = 0 there, so neither the gap nor the comparison with the LQR is defined.
+      *error = "--x0: the origin is the equilibrium; give a start away from it";
+      return false;
+    }
   }
   starts->resize(1 + FLAGS_mc_trajectories, n);
   starts->row(0) = x0.transpose();
@@ -1777,7 +1812,8 @@ std::string OptionMessageAsFlag(const std::string& reason) {
   return "--" + it->second + reason.substr(colon);
 }
 
-bool CheckWritableFile(const std::string& flag, const std::string& path, std::string* error) {
+bool CheckWritableFile(const std::string& flag, const std::string& path, std::string* error,
+                       const std::vector<std::pair<std::string, std::string>>& inputs) {
   namespace fs = std::filesystem;
   std::error_code code;
   const fs::path file = path;
@@ -1785,6 +1821,23 @@ bool CheckWritableFile(const std::string& flag, const std::string& path, std::st
   if (fs::is_directory(file, code)) {
     *error = "--" + flag + ": " + path + " is a directory";
     return false;
+  }
+  // The file is replaced whole by a rename, which would put a regular file in place of a link,
+  // a device or a pipe.
+  const fs::file_status status = fs::symlink_status(file, code);
+  if (fs::is_symlink(status)) {
+    *error = "--" + flag + ": " + path + " is a symbolic link; give the file it points to";
+    return false;
+  }
+  if (fs::exists(status) && !fs::is_regular_file(status)) {
+    *error = "--" + flag + ": " + path + " is not a regular file (a device, pipe or socket)";
+    return false;
+  }
+  for (const auto& [input, input_path] : inputs) {
+    if (!input_path.empty() && fs::exists(file, code) && fs::equivalent(file, input_path, code)) {
+      *error = "--" + flag + ": " + path + " is the --" + input + " file, which it would replace";
+      return false;
+    }
   }
   if (!fs::is_directory(parent, code) || access(parent.c_str(), W_OK | X_OK) != 0) {
     *error = "--" + flag + ": cannot write in " + parent.string() + "/: " +
@@ -1889,12 +1942,12 @@ std::string ClosedLoopText(const ClosedLoopReport& c, const SimulationOptions& s
       << "%)\n"
       << "  control violation  " << c.max_control_violation << "\n"
       << "  median |J - V|/V   " << c.median_cost_gap << "\n"
-      << "  mean J / J_lqr     " << c.mean_cost_ratio_vs_lqr << " (worse than LQR from "
-      << c.worse_than_lqr;
+      << "  mean J / J_lqr     " << c.mean_cost_ratio_vs_lqr << "\n"
+      << "  worse than LQR     " << c.worse_than_lqr << " starts";
   if (c.worse_than_lqr > 0 && c.max_excess_over_lqr > 0) {
     out << ", by at most " << c.max_excess_over_lqr << " of J_lqr";
   }
-  out << ")\n";
+  out << "\n";
   // Costs count x(T)^T P x(T) for what is left, so the gaps hold; "converged 0%" would not.
   if (c.converged_fraction == 0 && c.lqr_converged_fraction == 0 && lqr.success &&
       lqr.slowest_rate > 0) {
@@ -1941,7 +1994,11 @@ int ReportClosedLoop(const std::string& title, const MonteCarloResult& runs,
 
 std::string ClosedLoopFlagGiven() {
   for (const char* flag : kClosedLoopFlags) {
-    if (FlagGiven(flag)) return flag;
+    // --mc_trajectories=0 asks for no runs, as it does in training.
+    if (FlagGiven(flag) && !(std::strcmp(flag, "mc_trajectories") == 0 &&
+                             FLAGS_mc_trajectories == 0)) {
+      return flag;
+    }
   }
   return "";
 }

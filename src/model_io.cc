@@ -10,6 +10,8 @@
 #include <fstream>
 #include <limits>
 #include <sstream>
+#include <string>
+#include <tuple>
 
 #include "nlohmann/json.hpp"
 
@@ -233,6 +235,19 @@ bool LoadModel(const std::string& path, SavedModel* saved, std::string* error) {
         !JsonToVector(box["lower"], "training_box.lower", n, &saved->training_lower, &reason) ||
         !JsonToVector(box["upper"], "training_box.upper", n, &saved->training_upper, &reason)) {
       return fail(reason.empty() ? "'training_box' must have 'lower' and 'upper'" : reason);
+    }
+  }
+  // Every box must have lower < upper along each axis: starts, grids and training-box warnings
+  // are drawn from them.
+  for (const auto& [name, lower, upper] :
+       {std::tuple<const char*, const Eigen::VectorXd&, const Eigen::VectorXd&>{
+            "domain", saved->domain_lower, saved->domain_upper},
+        {"training_box", saved->training_lower, saved->training_upper}}) {
+    for (int i = 0; i < n; ++i) {
+      if (!(lower[i] < upper[i])) {
+        return fail(std::string("'") + name + "': lower[" + std::to_string(i) +
+                    "] is not below upper[" + std::to_string(i) + "]");
+      }
     }
   }
   if (!j.contains("problem_parameters") ||

@@ -14,8 +14,11 @@ bool SimulationOptions::IsValid(std::string* error) const {
     out << "output_step: must be positive and at most the horizon, got " << output_step;
   } else if (horizon / output_step > 1e7) {
     out << "output_step: horizon / output_step is over 1e7 samples per trajectory";
-  } else if (!(abs_tolerance > 0 && std::isfinite(abs_tolerance))) {
-    out << "ode_abs_tolerance: must be positive, got " << abs_tolerance;
+  } else if (!(abs_tolerance >= 1e-15 && abs_tolerance <= 1)) {
+    // Near the origin the absolute tolerance is the one that binds: far below double precision
+    // of the states the steps collapse and the run ends at max_steps, far above it the
+    // integration is not one.
+    out << "ode_abs_tolerance: must be in [1e-15, 1], got " << abs_tolerance;
   } else if (!(rel_tolerance >= 1e-15 && rel_tolerance <= 1)) {
     // Below double precision no step meets it, and the run ends only at max_steps.
     out << "ode_rel_tolerance: must be in [1e-15, 1], got " << rel_tolerance;

@@ -1,4 +1,5 @@
 // End-to-end tests of the drivers: the executables as a user runs them.
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -272,9 +273,18 @@ TEST_F(DriverTest, BadInputFailsCleanly) {
       {"--region_rounds=0", "--region_rounds"},
       {"--region_point_share=0", "--region_point_share"},
       {"--verify_starts=-1", "--verify_starts"},
-      {"--verify_threads=0", "--verify_threads"},
-      {"--verify_tolerance=0", "--verify_tolerance"},
-      {"--verify_neighbours=-1", "--verify_neighbours"},
+      {"--verify_starts=2 --verify_threads=0", "--verify_threads"},
+      {"--verify_starts=2 --verify_tolerance=0", "--verify_tolerance"},
+      {"--verify_starts=2 --verify_neighbours=-1", "--verify_neighbours: neighbours must be"},
+      // Verification settings without a verification are a mistake, not a no-op.
+      {"--verify_neighbours=2", "--verify_neighbours: sets the verification"},
+      {"--verify_learned_guess=false", "--verify_learned_guess: sets the verification"},
+      {"--x0=0,0", "--x0: the origin is the equilibrium"},
+      {"--ode_abs_tolerance=1e-300", "--ode_abs_tolerance: must be in [1e-15, 1]"},
+      {"--output_step=nan", "--output_step: must be a non-negative number"},
+      // Every run is kept at every output step: 3 x 11 x 1e7 samples.
+      {"--horizon=10 --output_step=1e-6 --mc_trajectories=10",
+       "--output_step: 1e-06 over a horizon of 10 s from 11 starts records about 3.3e+08"},
       {"--fit_tolerance=0", "--fit_tolerance"},
       {"--cost_gap_tolerance=nan", "--cost_gap_tolerance"},
       {"--stall_tolerance=-1", "--stall_tolerance"},
@@ -979,6 +989,74 @@ TEST_F(DriverTest, EvalRejectsBadInput) {
     EXPECT_FALSE(fs::exists(dir_ / "never.csv"));
   }
   EXPECT_FALSE(fs::exists(dir_ / "overwritten"));
+
+  // --out is replaced whole by a rename: a link, a pipe or an input in its place is refused and
+  // left as it was.
+  nlohmann::json inverted = nlohmann::json::parse(text);
+  inverted["domain"]["lower"][0] = 2.0;
+  std::ofstream(dir_ / "inverted.json") << inverted.dump();
+  std::ofstream(dir_ / "target.csv") << "kept\n";
+  fs::create_symlink(dir_ / "target.csv", dir_ / "link.csv");
+  ASSERT_EQ(mkfifo((dir_ / "fifo").c_str(), 0600), 0);
+  const std::string ok = " --points=" + (dir_ / "ok.csv").string();
+  const struct {
+    std::string args, expect;
+  } outputs[] = {
+      {"--model=" + model.string() + ok + " --out=" + (dir_ / "link.csv").string(),
+       "--out: " + (dir_ / "link.csv").string() + " is a symbolic link"},
+      {"--model=" + model.string() + ok + " --out=" + (dir_ / "fifo").string(),
+       "is not a regular file"},
+      {"--model=" + model.string() + ok + " --out=" + (dir_ / "ok.csv").string(),
+       "is the --points file, which it would replace"},
+      {"--model=" + model.string() + ok + " --out=" + model.string(),
+       "is the --model file, which it would replace"},
+      {"--model=" + model.string() + ok + " --output_dir=" + (dir_ / "never").string(),
+       "--output_dir: not with --points"},
+      {"--model=" + model.string() + ok + " --export_c", "--export_c: xtfc_eval does not export"},
+      {"--model=" + (dir_ / "inverted.json").string() + ok,
+       "'domain': lower[0] is not below upper[0]"},
+      {"--model=" + model.string() + " --x0=0,0", "--x0: the origin is the equilibrium"},
+  };
+  for (const auto& c : outputs) {
+    const Result r = Run(XTFC_EVAL, c.args);
+    EXPECT_EQ(r.code, 1) << c.args;
+    EXPECT_NE(r.err.find(c.expect), std::string::npos) << c.args << ": " << r.err;
+  }
+  EXPECT_EQ(Slurp(dir_ / "target.csv"), "kept\n");
+  EXPECT_TRUE(fs::is_symlink(dir_ / "link.csv"));
+  EXPECT_TRUE(fs::is_fifo(dir_ / "fifo"));
+  EXPECT_EQ(Slurp(dir_ / "ok.csv"), "5,5\n");
+  EXPECT_EQ(Slurp(model), text);
+  EXPECT_FALSE(fs::exists(dir_ / "never"));
+  // The origin is refused as a verification start too, and a driver's names for xtfc_verify's
+  // own flags are not ignored.
+  std::ofstream(dir_ / "origin.csv") << "x1,x2\n0.5,0.5\n0,0\n";
+  const struct {
+    std::string args, expect;
+  } verifications[] = {
+      {"--starts=" + (dir_ / "origin.csv").string(), "--starts: row 2 is the origin"},
+      {"--starts=" + (dir_ / "ok.csv").string() + " --num_starts=3",
+       "--num_starts: not with --starts"},
+      {"--verify_starts=5", "--verify_starts: a driver's flag; xtfc_verify's is --num_starts"},
+      {"--verify_threads=1", "--verify_threads: a driver's flag; xtfc_verify's is --threads"},
+      {"--prefix=p", "--prefix: xtfc_verify does not export"},
+  };
+  for (const auto& c : verifications) {
+    const Result r = Run(XTFC_VERIFY, "--model=" + model.string() + " " + c.args +
+                                          " --output_dir=" + (dir_ / "never").string());
+    EXPECT_EQ(r.code, 1) << c.args;
+    EXPECT_NE(r.err.find(c.expect), std::string::npos) << c.args << ": " << r.err;
+    EXPECT_FALSE(fs::exists(dir_ / "never")) << c.args;
+  }
+  // A driver on its saved model: --points evaluates, so verification flags beside it are refused.
+  Result r = Run(XTFC_DOUBLE_INTEGRATOR, "--model=" + model.string() + ok + " --verify_starts=2");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("--verify_starts: not with --points"), std::string::npos) << r.err;
+  // --mc_trajectories=0 asks for no closed loop, beside a verification as in training.
+  r = Run(XTFC_DOUBLE_INTEGRATOR,
+          "--model=" + model.string() + " --verify_starts=2 --mc_trajectories=0");
+  EXPECT_EQ(r.code, 0) << r.err;
+
   // The saved model lists its own problem's parameters only.
   const nlohmann::json saved = nlohmann::json::parse(text);
   EXPECT_TRUE(saved["problem_parameters"].contains("state_weight"));
@@ -1278,8 +1356,9 @@ TEST_F(DriverTest, DriverExportsItsSavedModel) {
                            (dir_ / "d").string(), "--export_c: exports the model"},
       {XTFC_NONLINEAR, "--model=" + model + " --export_c --prefix=9 --output_dir=" +
                            (dir_ / "d").string(), "--prefix"},
-      {XTFC_EVAL, "--model=" + model + " --points=x.csv --export_c", "--export_c: exports"},
-      {XTFC_VERIFY, "--model=" + model + " --prefix=p", "--prefix: exports"},
+      {XTFC_EVAL, "--model=" + model + " --points=x.csv --export_c",
+       "--export_c: xtfc_eval does not export; xtfc_export --model=M"},
+      {XTFC_VERIFY, "--model=" + model + " --prefix=p", "--prefix: xtfc_verify does not export"},
   };
   for (const auto& c : cases) {
     r = Run(c.binary, c.args);

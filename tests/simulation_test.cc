@@ -131,6 +131,12 @@ TEST(SimulationOptions, Validation) {
   options = SimulationOptions();
   options.abs_tolerance = std::nan("");
   EXPECT_FALSE(options.IsValid(&error));
+  // Below double precision near the origin the steps collapse; above 1 it is no integration.
+  for (const double bad : {1e-16, 1e-300, 2.0, 1e100}) {
+    options.abs_tolerance = bad;
+    EXPECT_FALSE(options.IsValid(&error)) << bad;
+    EXPECT_NE(error.find("ode_abs_tolerance: must be in [1e-15, 1]"), std::string::npos) << error;
+  }
 }
 
 // The fixed-step integrator agrees with the adaptive one on a smooth closed loop, and stops (not

@@ -31,13 +31,15 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
-#include <functional>
-#include <type_traits>
 #include <fstream>
+#include <functional>
+#include <iomanip>
 #include <iostream>
 #include <map>
 #include <optional>
+#include <sstream>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "Eigen/Core"
@@ -364,8 +366,10 @@ bool StartsFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
 // an output's place) and that --save_model can be written; creates nothing.
 bool PrepareOutputs(std::string* error);
 // A file that --flag will write once the work is done: refused now unless its directory exists
-// and is writable and the path is not a directory.
-bool CheckWritableFile(const std::string& flag, const std::string& path, std::string* error);
+// and is writable, and the path is not a directory, a link or any other non-regular file, nor
+// one of the inputs' files (pairs of flag name and path).
+bool CheckWritableFile(const std::string& flag, const std::string& path, std::string* error,
+                       const std::vector<std::pair<std::string, std::string>>& inputs = {});
 // A library reason ("option: why", naming SolverOptions' options) as a flag's ("--flag: why"):
 // the options are named like their flags, except those in the table in cli.cc.
 std::string OptionMessageAsFlag(const std::string& reason);
@@ -482,7 +486,7 @@ SavedModelFlags GetSavedModelFlags();
 bool ExportOptionsFromFlags(CExportOptions* options, std::string* error);
 // Without a saved model the export flags would be silently ignored: false with "--flag: ..." for
 // the first one given.
-bool RejectExportFlags(std::string* error);
+bool RejectExportFlags(std::string* error, const std::string& tool = "");
 // Writes code's pair to --output_dir/<prefix>.{h,c} (both or neither) and says so under title.
 int WriteExport(const CExport& code, const CExportOptions& options, const std::string& title,
                 int num_hidden);
@@ -516,11 +520,15 @@ bool RejectTrainingFlags(std::string* error);
 // Streamed in chunks through Policy::EvaluateBatch, so the file's size is not bounded by memory;
 // out_path is written next to its final name and renamed into place once every row is done.
 template <typename Problem>
-int EvaluateModel(const Problem& problem, const SavedModel& saved, const std::string& points,
-                  const std::string& out_path) {
+int EvaluateModel(const Problem& problem, const SavedModel& saved, const std::string& model_path,
+                  const std::string& points, const std::string& out_path) {
   constexpr int n = Problem::kNumStates;
   constexpr int m = Problem::kNumControls;
   std::string error;
+  if (!out_path.empty() &&
+      !CheckWritableFile("out", out_path, &error, {{"points", points}, {"model", model_path}})) {
+    return Fail(error);
+  }
   StateReader reader;
   if (!reader.Open("points", points, n, &error)) return Fail(error);
   // --out is written next to its final name and renamed into place once every row is done, so
@@ -574,9 +582,10 @@ int EvaluateModel(const Problem& problem, const SavedModel& saved, const std::st
              gradients.col(r).allFinite()) {
         ++r;
       }
-      return fail("--model: V or u is not finite at the state (" +
-                  std::to_string(states(r, 0)) + (n > 1 ? ", ..." : "") + ") of --points, row " +
-                  std::to_string(reader.rows() - states.rows() + r + 1));
+      std::ostringstream where;
+      where << std::setprecision(6) << "(" << states(r, 0) << (n > 1 ? ", ..." : "") << ")";
+      return fail("--points: row " + std::to_string(reader.rows() - states.rows() + r + 1) +
+                  ": the model's V or u is not finite at the state " + where.str());
     }
     for (int r = 0; r < states.rows(); ++r) {
       for (int i = 0; i < n; ++i) {
@@ -751,7 +760,15 @@ int Main(int argc, char** argv, ProblemCli<Problem> cli = {}) {
     }
     return SimulateSavedModel(problem, saved, cli.name);
   }
-  if (!flags.points.empty()) return EvaluateModel(problem, saved, flags.points, flags.out);
+  if (!flags.points.empty()) {
+    for (const char* flag : {"verify_starts", "output_dir"}) {
+      if (FlagGiven(flag)) {
+        return Fail(std::string("--") + flag + ": not with --points, which writes to --out (or "
+                  "standard output); verify in another run");
+      }
+    }
+    return EvaluateModel(problem, saved, flags.model, flags.points, flags.out);
+  }
   VerificationOptions options;
   PointMatrix starts;
   if (!VerificationFromFlags(saved.domain_lower, saved.domain_upper, &options, &starts,

@@ -260,6 +260,8 @@ MonteCarloResult RunMonteCarlo(const Problem& problem, const ValueModel& model,
     const double v0 = model.Value(x0);
     const double cost = realised(traj);
     if (v0 > 0) gaps.push_back(std::abs(cost - v0) / v0);
+    // A V that is not a number contradicts any cost.
+    if (std::isnan(v0)) gaps.push_back(std::numeric_limits<double>::infinity());
     if (lqr) {
       result.lqr.push_back(Simulate(problem, lqr, x0, options));
       const Trajectory& ref = result.lqr.back();
