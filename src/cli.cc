@@ -496,7 +496,8 @@ nlohmann::json ClosedLoopJson(const ClosedLoopReport& c, const SimulationOptions
           {"mean_cost_ratio_vs_lqr", NumberOrNull(true, c.mean_cost_ratio_vs_lqr)},
           {"lqr_converged_fraction", NumberOrNull(true, c.lqr_converged_fraction)},
           {"worse_than_lqr", c.worse_than_lqr},
-          {"max_excess_over_lqr", NumberOrNull(true, c.max_excess_over_lqr)}};
+          {"max_excess_over_lqr", NumberOrNull(true, c.max_excess_over_lqr)},
+          {"step_capped", c.step_capped}};
 }
 
 // What the closed loop from the starts says against V and the limited LQR: one message per
@@ -1391,7 +1392,10 @@ bool ParseList(const std::string& text, std::vector<double>* values, std::string
   while (std::getline(in, item, ',')) {
     char* end = nullptr;
     const double value = std::strtod(item.c_str(), &end);
-    if (item.empty() || end == item.c_str() || *end != '\0') {
+    // strtod skips the spaces before a number; these are the ones after it ("0.5 ,0.5").
+    const char* rest = end;
+    while (rest != nullptr && (*rest == ' ' || *rest == '\t')) ++rest;
+    if (item.empty() || end == item.c_str() || *rest != '\0') {
       *error = "'" + item + "' is not a number";
       return false;
     }
@@ -1948,6 +1952,11 @@ std::string ClosedLoopText(const ClosedLoopReport& c, const SimulationOptions& s
     out << ", by at most " << c.max_excess_over_lqr << " of J_lqr";
   }
   out << "\n";
+  if (c.step_capped > 0) {
+    out << "  note               " << c.step_capped << " runs ended at the integrator's "
+        << simulation.max_steps << " steps before the horizon, their costs there: shorten "
+           "--horizon or loosen --ode_*_tolerance\n";
+  }
   // Costs count x(T)^T P x(T) for what is left, so the gaps hold; "converged 0%" would not.
   if (c.converged_fraction == 0 && c.lqr_converged_fraction == 0 && lqr.success &&
       lqr.slowest_rate > 0) {

@@ -246,6 +246,12 @@ TEST(ExportC, RejectsBadInput) {
   EXPECT_FALSE(ExportC(problem, broken, problem.domain.lower, problem.domain.upper, options, &code,
                        &error));
   EXPECT_NE(error.find("non-finite"), std::string::npos) << error;
+  // Finite weights whose V overflows in the box (out at its corners, features ~100).
+  ValueModel overflowing = model;
+  overflowing.mutable_beta()->setConstant(1e308);
+  EXPECT_FALSE(ExportC(problem, overflowing, 100 * problem.domain.lower,
+                       100 * problem.domain.upper, options, &code, &error));
+  EXPECT_NE(error.find("non-finite in its training box"), std::string::npos) << error;
 }
 
 }  // namespace

@@ -1052,6 +1052,10 @@ TEST_F(DriverTest, EvalRejectsBadInput) {
   Result r = Run(XTFC_DOUBLE_INTEGRATOR, "--model=" + model.string() + ok + " --verify_starts=2");
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.err.find("--verify_starts: not with --points"), std::string::npos) << r.err;
+  // Spaces around a list's numbers are spaces, on either side of the comma.
+  r = Run(XTFC_EVAL, "--model=" + model.string() + " '--x0= 0.5 , -0.5 ' --mc_trajectories=0");
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("closed loop from 1 starts"), std::string::npos) << r.out;
   // --mc_trajectories=0 asks for no closed loop, beside a verification as in training.
   r = Run(XTFC_DOUBLE_INTEGRATOR,
           "--model=" + model.string() + " --verify_starts=2 --mc_trajectories=0");

@@ -90,6 +90,20 @@ TEST(MonteCarlo, CountsASmallExcessOverTheLqrAsWorse) {
   }
 }
 
+// Runs that the step cap ends before the horizon are counted, the learned and the LQR ones alike.
+TEST(MonteCarlo, CountsRunsEndedByTheStepCap) {
+  const DoubleIntegrator problem;
+  const PointMatrix starts = SpreadPoints(problem.domain.lower, problem.domain.upper, 3, 1);
+  const ValueModel model = testing::ScaledLqrValue(problem, 1.0);
+  SimulationOptions options;
+  options.horizon = 30;
+  EXPECT_EQ(RunMonteCarlo(problem, model, starts, options).report.step_capped, 0);
+  options.max_steps = 5;
+  const MonteCarloResult capped = RunMonteCarlo(problem, model, starts, options);
+  EXPECT_EQ(capped.report.step_capped, 6);
+  EXPECT_LT(capped.learned[0].t.back(), options.horizon);
+}
+
 // Over a horizon far too short for the runs to come home, V still agrees with its closed loop:
 // what is left at the horizon is counted at x(T)^T P x(T), which here is V* itself.
 TEST(MonteCarlo, ShortHorizonCountsWhatIsLeft) {

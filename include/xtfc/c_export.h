@@ -20,6 +20,8 @@
 #ifndef XTFC_C_EXPORT_H_
 #define XTFC_C_EXPORT_H_
 
+#include <algorithm>
+#include <cmath>
 #include <string>
 
 #include "Eigen/Core"
@@ -79,6 +81,22 @@ bool ExportC(const Problem& problem, const ValueModel& model, const Eigen::Vecto
     *error = "the model or training box does not have the problem's " + std::to_string(n) +
              " states";
     return false;
+  }
+  // A model whose V or gradient overflows in its box would export as C that returns inf or NaN.
+  {
+    const PointMatrix probes = SpreadPoints(lower, upper, (1 << std::min(n, 10)) + 64, 12);
+    double vx[n];
+    for (int p = 0; p < probes.rows(); ++p) {
+      const double* x = probes.row(p).data();
+      model.Gradient(x, vx);
+      if (!std::isfinite(model.Value(x)) || !std::all_of(vx, vx + n, [](double g) {
+            return std::isfinite(g);
+          })) {
+        *error = "the model's V or its gradient is non-finite in its training box (at probe " +
+                 std::to_string(p + 1) + "): nothing to export";
+        return false;
+      }
+    }
   }
   CExportSpec spec;
   spec.num_states = n;

@@ -188,6 +188,9 @@ struct ClosedLoopReport {
   int worse_than_lqr = 0;
   // max over starts where both loops came home of (J - J_lqr) / J_lqr (NaN where none did).
   double max_excess_over_lqr = std::numeric_limits<double>::quiet_NaN();
+  // Runs of either policy that stayed finite but ended at SimulationOptions::max_steps, before
+  // the horizon: their costs stop there.
+  int step_capped = 0;
 };
 
 // Ten times what the integration's tolerances let a run's cost be off by: a smaller excess of the
@@ -245,6 +248,7 @@ MonteCarloResult RunMonteCarlo(const Problem& problem, const ValueModel& model,
     const double* x0 = starts.row(s).data();
     result.learned.push_back(Simulate(problem, learned, x0, options));
     const Trajectory& traj = result.learned.back();
+    report.step_capped += traj.finite && !traj.completed;
     const double final_norm = traj.completed ? internal::Norm(traj.final_state(n), n)
                                              : std::numeric_limits<double>::infinity();
     report.max_final_state_norm = std::max(report.max_final_state_norm, final_norm);
@@ -265,6 +269,7 @@ MonteCarloResult RunMonteCarlo(const Problem& problem, const ValueModel& model,
     if (lqr) {
       result.lqr.push_back(Simulate(problem, lqr, x0, options));
       const Trajectory& ref = result.lqr.back();
+      report.step_capped += ref.finite && !ref.completed;
       lqr_converged += ref.completed && internal::Norm(ref.final_state(n), n) <=
                                             options.convergence_tolerance;
       const double lqr_cost = realised(ref);
