@@ -192,5 +192,25 @@ TEST(Simulate, StepCapEndsAChatteringRun) {
   EXPECT_FALSE(run.completed);
   EXPECT_LT(run.t.back(), options.horizon);
 }
+
+// An output step far longer than the loop's time constants: the first trial step overflows, and
+// its NaN error estimate must not be taken for a small one. The run stays finite until the step
+// cap ends it, long after it came home, and its last sample, where it stopped, has cost V*(x0).
+TEST(Simulate, OverlongFirstStepIsRetried) {
+  const DoubleIntegrator problem;
+  SimulationOptions options;
+  options.horizon = 1e9;
+  options.output_step = 1e8;
+  const double x0[2] = {0.7, -0.4};
+  const Trajectory t = Simulate(problem, ExactController(problem), x0, options);
+  EXPECT_TRUE(t.finite);
+  EXPECT_FALSE(t.completed);
+  ASSERT_EQ(t.t.size(), 2u);
+  EXPECT_GT(t.t.back(), 100.0);
+  EXPECT_LT(t.t.back(), options.output_step);
+  double v;
+  ASSERT_TRUE(ExactValue(problem, x0, &v));
+  EXPECT_NEAR(t.cost.back(), v, 1e-4 * v);
+}
 }  // namespace
 }  // namespace xtfc

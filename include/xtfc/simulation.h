@@ -225,11 +225,12 @@ MonteCarloResult RunMonteCarlo(const Problem& problem, const ValueModel& model,
   const LqrResult& lqr_result = internal::GivenOrSolvedLqr(problem, given_lqr, &solved);
   std::string lqr_error;
   const Controller lqr = LqrController(problem, &lqr_error, &lqr_result);
-  // The realised cost plus the LQR value of what is left at the horizon: a run that has not
-  // come home by then (slow modes, a short --horizon) would otherwise read as cheaper than V.
+  // The realised cost plus the LQR value of what is left at the horizon (or where the step cap
+  // ended the run): a run that has not come home by then (slow modes, a short --horizon) would
+  // otherwise read as cheaper than V.
   auto realised = [&lqr_result](const Trajectory& run) {
     double cost = run.cost.back();
-    if (lqr_result.success && run.completed) {
+    if (lqr_result.success && run.finite) {
       const Eigen::Map<const Eigen::Matrix<double, n, 1>> end(run.final_state(n));
       cost += end.dot(lqr_result.p * end);
     }
@@ -249,8 +250,9 @@ MonteCarloResult RunMonteCarlo(const Problem& problem, const ValueModel& model,
     result.learned.push_back(Simulate(problem, learned, x0, options));
     const Trajectory& traj = result.learned.back();
     report.step_capped += traj.finite && !traj.completed;
-    const double final_norm = traj.completed ? internal::Norm(traj.final_state(n), n)
-                                             : std::numeric_limits<double>::infinity();
+    // Where the run ended: the horizon, or the step cap (the last sample is where it stopped).
+    const double final_norm = traj.finite ? internal::Norm(traj.final_state(n), n)
+                                          : std::numeric_limits<double>::infinity();
     report.max_final_state_norm = std::max(report.max_final_state_norm, final_norm);
     converged += final_norm <= options.convergence_tolerance;
     if (limits.type != ControlLimitType::kNone) {
@@ -270,13 +272,13 @@ MonteCarloResult RunMonteCarlo(const Problem& problem, const ValueModel& model,
       result.lqr.push_back(Simulate(problem, lqr, x0, options));
       const Trajectory& ref = result.lqr.back();
       report.step_capped += ref.finite && !ref.completed;
-      lqr_converged += ref.completed && internal::Norm(ref.final_state(n), n) <=
-                                            options.convergence_tolerance;
+      lqr_converged += ref.finite && internal::Norm(ref.final_state(n), n) <=
+                                         options.convergence_tolerance;
       const double lqr_cost = realised(ref);
       ratio_sum += cost / lqr_cost;
       // Against an LQR run that did not converge either, the costs say nothing.
-      const bool lqr_home = ref.completed && internal::Norm(ref.final_state(n), n) <=
-                                                 options.convergence_tolerance;
+      const bool lqr_home = ref.finite && internal::Norm(ref.final_state(n), n) <=
+                                              options.convergence_tolerance;
       const bool home = final_norm <= options.convergence_tolerance;
       report.worse_than_lqr +=
           lqr_home && (!home || cost > lqr_cost + WorseThanLqrMargin(options, lqr_cost));
