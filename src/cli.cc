@@ -1954,8 +1954,8 @@ std::string ClosedLoopText(const ClosedLoopReport& c, const SimulationOptions& s
   out << "\n";
   if (c.step_capped > 0) {
     out << "  note               " << c.step_capped << " runs ended at the integrator's "
-        << simulation.max_steps << " steps before the horizon, their costs there: shorten "
-           "--horizon or loosen --ode_*_tolerance\n";
+        << simulation.max_steps << " steps before the horizon, each judged where it stopped: "
+           "shorten --horizon or loosen --ode_*_tolerance\n";
   }
   // Costs count x(T)^T P x(T) for what is left, so the gaps hold; "converged 0%" would not.
   if (c.converged_fraction == 0 && c.lqr_converged_fraction == 0 && lqr.success &&

@@ -761,11 +761,11 @@ int Main(int argc, char** argv, ProblemCli<Problem> cli = {}) {
     return SimulateSavedModel(problem, saved, cli.name);
   }
   if (!flags.points.empty()) {
-    for (const char* flag : {"verify_starts", "output_dir"}) {
-      if (FlagGiven(flag)) {
-        return Fail(std::string("--") + flag + ": not with --points, which writes to --out (or "
-                  "standard output); verify in another run");
-      }
+    if (FlagGiven("verify_starts")) {
+      return Fail("--verify_starts: not with --points, which evaluates; verify in another run");
+    }
+    if (FlagGiven("output_dir")) {
+      return Fail("--output_dir: not with --points, which writes to --out (or standard output)");
     }
     return EvaluateModel(problem, saved, flags.model, flags.points, flags.out);
   }

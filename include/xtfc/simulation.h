@@ -189,7 +189,7 @@ struct ClosedLoopReport {
   // max over starts where both loops came home of (J - J_lqr) / J_lqr (NaN where none did).
   double max_excess_over_lqr = std::numeric_limits<double>::quiet_NaN();
   // Runs of either policy that stayed finite but ended at SimulationOptions::max_steps, before
-  // the horizon: their costs stop there.
+  // the horizon; each is judged where it stopped.
   int step_capped = 0;
 };
 
