@@ -1838,7 +1838,7 @@ bool CheckWritableFile(const std::string& flag, const std::string& path, std::st
     return false;
   }
   for (const auto& [input, input_path] : inputs) {
-    if (!input_path.empty() && fs::exists(file, code) && fs::equivalent(file, input_path, code)) {
+    if (!input_path.empty() && fs::exists(status) && fs::equivalent(file, input_path, code)) {
       *error = "--" + flag + ": " + path + " is the --" + input + " file, which it would replace";
       return false;
     }

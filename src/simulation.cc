@@ -64,21 +64,23 @@ Trajectory IntegrateAdaptive(int n, int m, const ClosedLoopRate& rate, const Con
   observe(s, 0.0);
   stepper.initialize(s, 0.0, options.output_step);
   int taken = 0;
-  State sample(n + 1), before(n + 1);
+  State sample(n + 1);
   const auto finite = [](const State& state) {
     return std::all_of(state.begin(), state.end(), [](double v) { return std::isfinite(v); });
   };
   for (int k = 1; k <= steps && trajectory.finite; ++k) {
     const double t = k * options.output_step;
     while (stepper.current_time() < t && taken < options.max_steps) {
-      before = stepper.current_state();
-      const double from = stepper.current_time(), dt = stepper.current_time_step();
       stepper.do_step(dynamics);
       ++taken;
       // A trial step so long that the state overflows has a NaN error estimate, which the
       // controller accepts: retry it shorter from where it began. A state that overflows over
       // any step is the closed loop's, and ends the run at the next sample.
-      if (!finite(stepper.current_state()) && finite(before) && dt > 1e-12 * options.horizon) {
+      const double from = stepper.previous_time();
+      const double dt = stepper.current_time() - from;
+      if (!finite(stepper.current_state()) && finite(stepper.previous_state()) &&
+          dt > 1e-12 * options.horizon) {
+        const State before = stepper.previous_state();  // initialize overwrites it
         stepper.initialize(before, from, dt / 16);
       }
     }

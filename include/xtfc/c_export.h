@@ -82,20 +82,18 @@ bool ExportC(const Problem& problem, const ValueModel& model, const Eigen::Vecto
              " states";
     return false;
   }
+  // The box's corners and spread points inside, where V and B are checked.
+  const PointMatrix probes = SpreadPoints(lower, upper, (1 << std::min(n, 10)) + 64, 11);
   // A model whose V or gradient overflows in its box would export as C that returns inf or NaN.
-  {
-    const PointMatrix probes = SpreadPoints(lower, upper, (1 << std::min(n, 10)) + 64, 12);
-    double vx[n];
-    for (int p = 0; p < probes.rows(); ++p) {
-      const double* x = probes.row(p).data();
-      model.Gradient(x, vx);
-      if (!std::isfinite(model.Value(x)) || !std::all_of(vx, vx + n, [](double g) {
-            return std::isfinite(g);
-          })) {
-        *error = "the model's V or its gradient is non-finite in its training box (at probe " +
-                 std::to_string(p + 1) + "): nothing to export";
-        return false;
-      }
+  double vx[n];
+  for (int p = 0; p < probes.rows(); ++p) {
+    const double* x = probes.row(p).data();
+    model.Gradient(x, vx);
+    if (!std::isfinite(model.Value(x)) ||
+        !std::all_of(vx, vx + n, [](double g) { return std::isfinite(g); })) {
+      *error = "the model's V or its gradient is non-finite in its training box (at probe " +
+               std::to_string(p + 1) + "): nothing to export";
+      return false;
     }
   }
   CExportSpec spec;
@@ -120,16 +118,14 @@ bool ExportC(const Problem& problem, const ValueModel& model, const Eigen::Vecto
       break;
   }
   if (options.input_matrix != InputMatrixExport::kHook) {
-    // B at the origin, the box's corners and spread points inside: equal everywhere or not
-    // constant.
-    PointMatrix points = SpreadPoints(lower, upper, (1 << std::min(n, 10)) + 64, 11);
+    // B at the origin and the probes: equal everywhere or not constant.
     // Row-major like InputMatrix (a column vector when m = 1).
     Eigen::Matrix<double, n, m, m == 1 ? Eigen::ColMajor : Eigen::RowMajor> b0, b;
     double zero[n] = {};
     problem.InputMatrix(zero, b0.data());
     bool constant = b0.allFinite();
-    for (int p = 0; constant && p < points.rows(); ++p) {
-      problem.InputMatrix(points.row(p).data(), b.data());
+    for (int p = 0; constant && p < probes.rows(); ++p) {
+      problem.InputMatrix(probes.row(p).data(), b.data());
       constant = (b.array() == b0.array()).all();
     }
     if (constant) {

@@ -272,13 +272,12 @@ MonteCarloResult RunMonteCarlo(const Problem& problem, const ValueModel& model,
       result.lqr.push_back(Simulate(problem, lqr, x0, options));
       const Trajectory& ref = result.lqr.back();
       report.step_capped += ref.finite && !ref.completed;
-      lqr_converged += ref.finite && internal::Norm(ref.final_state(n), n) <=
-                                         options.convergence_tolerance;
+      const bool lqr_home = ref.finite && internal::Norm(ref.final_state(n), n) <=
+                                              options.convergence_tolerance;
+      lqr_converged += lqr_home;
       const double lqr_cost = realised(ref);
       ratio_sum += cost / lqr_cost;
       // Against an LQR run that did not converge either, the costs say nothing.
-      const bool lqr_home = ref.finite && internal::Norm(ref.final_state(n), n) <=
-                                              options.convergence_tolerance;
       const bool home = final_norm <= options.convergence_tolerance;
       report.worse_than_lqr +=
           lqr_home && (!home || cost > lqr_cost + WorseThanLqrMargin(options, lqr_cost));
