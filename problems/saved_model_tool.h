@@ -1,6 +1,6 @@
 // The common start of the tools that work on a saved model (xtfc_eval, xtfc_verify,
 // xtfc_export): load --model, rebuild the problem it was trained on from its saved parameters,
-// check the file's shapes against that problem, then hand both to the tool.
+// check the file's shapes and quadratic part against that problem, then hand both to the tool.
 //
 //   return RunOnSavedModel(FLAGS_model, [&](const auto& problem, const SavedModel& saved) {
 //     using Problem = std::decay_t<decltype(problem)>;
@@ -42,7 +42,7 @@ int RunOnSavedModel(const std::string& path, Run&& run) {
   const bool known = VisitProblem(saved.problem, [&](auto problem) {
     using Problem = decltype(problem);
     const ProblemCli<Problem> cli = PaperCli<Problem>();
-    if (!ProblemFromSavedModel(saved, cli.tolerate, cli.build, &problem, &error)) {
+    if (!ProblemFromSavedModel(path, saved, cli.tolerate, cli.build, &problem, &error)) {
       code = Fail(error);
     } else {
       code = run(static_cast<const Problem&>(problem), saved);

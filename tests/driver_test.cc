@@ -957,6 +957,23 @@ TEST_F(DriverTest, EvalRejectsBadInput) {
   hostile = nlohmann::json::parse(text);
   hostile["problem_parameters"]["mass"] = "2";
   std::ofstream(dir_ / "foreign.json") << hostile.dump();
+  // The quadratic part is the problem's LQR P under the Hessian constraint, zero otherwise: a
+  // negative definite or perturbed one, or the file renamed to another two-state problem (whose
+  // shapes and parameters fit), is refused.
+  nlohmann::json edited = nlohmann::json::parse(text);
+  for (auto& row : edited["quadratic"]) {
+    for (auto& q : row) q = -q.get<double>();
+  }
+  std::ofstream(dir_ / "negative.json") << edited.dump();
+  edited = nlohmann::json::parse(text);
+  edited["quadratic"][1][1] = edited["quadratic"][1][1].get<double>() * (1 + 1e-6);
+  std::ofstream(dir_ / "perturbed.json") << edited.dump();
+  edited = nlohmann::json::parse(text);
+  edited["problem"] = "nonlinear";
+  std::ofstream(dir_ / "renamed.json") << edited.dump();
+  edited = nlohmann::json::parse(text);
+  edited["origin_constraint"] = "value_and_gradient";
+  std::ofstream(dir_ / "unconstrained.json") << edited.dump();
   const struct {
     std::string args, expect;
   } cases[] = {
@@ -981,6 +998,17 @@ TEST_F(DriverTest, EvalRejectsBadInput) {
        "'flagfile' is not a parameter"},
       {"--model=" + (dir_ / "foreign.json").string() + " --points=" + (dir_ / "ok.csv").string(),
        "'mass' is not a parameter"},
+      {"--model=" + (dir_ / "negative.json").string() + " --points=" + (dir_ / "ok.csv").string(),
+       "--model: " + (dir_ / "negative.json").string() +
+           " (a double_integrator model): quadratic: not the LQR solution P of this problem"},
+      {"--model=" + (dir_ / "perturbed.json").string() + " --points=" + (dir_ / "ok.csv").string(),
+       "quadratic: not the LQR solution P of this problem, which origin_constraint "
+       "value_gradient_hessian fixes: it differs by up to"},
+      {"--model=" + (dir_ / "renamed.json").string() + " --points=" + (dir_ / "ok.csv").string(),
+       "(a nonlinear model): quadratic: not the LQR solution P"},
+      {"--model=" + (dir_ / "unconstrained.json").string() +
+           " --points=" + (dir_ / "ok.csv").string(),
+       "quadratic: must be zero with origin_constraint value_and_gradient"},
   };
   for (const auto& c : cases) {
     const Result r = Run(XTFC_EVAL, c.args + " --out=" + (dir_ / "never.csv").string());
@@ -989,6 +1017,23 @@ TEST_F(DriverTest, EvalRejectsBadInput) {
     EXPECT_FALSE(fs::exists(dir_ / "never.csv"));
   }
   EXPECT_FALSE(fs::exists(dir_ / "overwritten"));
+  // Every tool that loads a model makes the same check, before writing anything.
+  const std::string negative = "--model=" + (dir_ / "negative.json").string();
+  for (const auto& [binary, args] : std::vector<std::pair<std::string, std::string>>{
+           {XTFC_EVAL, negative + " --x0=0.5,0.5 --mc_trajectories=0"},
+           {XTFC_VERIFY, negative + " --num_starts=2"},
+           {XTFC_EXPORT, negative},
+           {XTFC_DOUBLE_INTEGRATOR, negative + " --verify_starts=2"},
+           {XTFC_DOUBLE_INTEGRATOR, negative + " --export_c"}}) {
+    const Result r = Run(binary, args + " --output_dir=" + (dir_ / "never").string());
+    EXPECT_EQ(r.code, 1) << binary << " " << args;
+    EXPECT_EQ(r.err.rfind("error: --model: " + (dir_ / "negative.json").string() +
+                              " (a double_integrator model): quadratic: not the LQR solution",
+                          0),
+              0u)
+        << binary << " " << args << ": " << r.err;
+    EXPECT_FALSE(fs::exists(dir_ / "never")) << binary << " " << args;
+  }
 
   // --out is replaced whole by a rename: a link, a pipe or an input in its place is refused and
   // left as it was.

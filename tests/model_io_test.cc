@@ -227,5 +227,49 @@ TEST_F(ModelIoTest, QuadraticAndTrainingBox) {
   ASSERT_TRUE(LoadModel(Path("old2.json"), &loaded, &error)) << error;
   EXPECT_EQ(loaded.training_lower, saved_.domain_lower);
 }
+
+// A saved model's quadratic part is checked against the problem, not by the loader: under the
+// Hessian constraint it must be the problem's LQR P after the JSON round trip (exactly, here, so
+// far inside kQuadraticTolerance), and anything else is refused with the largest difference.
+TEST_F(ModelIoTest, QuadraticMustBeTheProblemsP) {
+  const DoubleIntegrator problem;
+  ValueModelOptions options;  // the default Hessian constraint
+  options.num_hidden = 10;
+  saved_.model = ValueModel(options, Eigen::Vector2d(1, 1));
+  const Eigen::MatrixXd p = SolveLqr(problem).p;
+  saved_.model.set_quadratic(p);
+  std::string error;
+  ASSERT_TRUE(SaveModel(Path("p.json"), saved_, &error)) << error;
+  SavedModel loaded;
+  ASSERT_TRUE(LoadModel(Path("p.json"), &loaded, &error)) << error;
+  EXPECT_TRUE(CheckQuadratic(problem, loaded.model, &error)) << error;
+  // Another LQR P: the nonlinear problem's, of the same size.
+  EXPECT_FALSE(CheckQuadratic(Nonlinear(), loaded.model, &error));
+  EXPECT_NE(error.find("quadratic: not the LQR solution P"), std::string::npos) << error;
+
+  ValueModel edited = loaded.model;
+  edited.set_quadratic(-p);  // negative definite
+  EXPECT_FALSE(CheckQuadratic(problem, edited, &error));
+  EXPECT_NE(error.find("differs by up to"), std::string::npos) << error;
+  // 1e-6 relative: a hundred times the tolerance.
+  Eigen::MatrixXd perturbed = p;
+  perturbed(0, 0) *= 1 + 1e-6;
+  edited.set_quadratic(perturbed);
+  EXPECT_FALSE(CheckQuadratic(problem, edited, &error));
+  // Rounding-sized differences (1e-12 of |P|) are another Riccati solve's, accepted.
+  perturbed = p;
+  perturbed(0, 1) += 1e-12 * p.norm();
+  edited.set_quadratic(perturbed);
+  EXPECT_TRUE(CheckQuadratic(problem, edited, &error)) << error;
+
+  // Without the Hessian constraint the solver leaves it zero.
+  ValueModel free = testing::RandomModel(problem, 5, 1);
+  EXPECT_TRUE(CheckQuadratic(problem, free, &error)) << error;
+  free.set_quadratic(p);
+  EXPECT_FALSE(CheckQuadratic(problem, free, &error));
+  EXPECT_NE(error.find("must be zero with origin_constraint value_and_gradient"),
+            std::string::npos)
+      << error;
+}
 }  // namespace
 }  // namespace xtfc

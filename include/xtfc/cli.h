@@ -625,9 +625,12 @@ int EvaluateModel(const Problem& problem, const SavedModel& saved, const std::st
 
 // Rebuilds the problem a model was saved from, from the problem's defaults and the file's
 // parameters through the problem's declaration (ProblemFromParameterValues: no flag is set), then
-// build(problem, error) where given, and checks the file's shapes against the problem type.
+// build(problem, error) where given, and checks the file's shapes against the problem type and
+// its quadratic part against the rebuilt problem's (CheckQuadratic). path names the file in
+// messages.
 template <typename Problem>
-bool ProblemFromSavedModel(const SavedModel& saved, const ToleratedParameter& tolerate,
+bool ProblemFromSavedModel(const std::string& path, const SavedModel& saved,
+                           const ToleratedParameter& tolerate,
                            const std::function<bool(Problem*, std::string*)>& build,
                            Problem* problem, std::string* error) {
   constexpr int n = Problem::kNumStates;
@@ -643,6 +646,10 @@ bool ProblemFromSavedModel(const SavedModel& saved, const ToleratedParameter& to
              std::to_string(m) + " controls, the file " +
              std::to_string(saved.model.num_states()) + " and " +
              std::to_string(saved.num_controls);
+    return false;
+  }
+  if (!CheckQuadratic(*problem, saved.model, error)) {
+    *error = "--model: " + path + " (a " + saved.problem + " model): " + *error;
     return false;
   }
   return true;
@@ -741,7 +748,7 @@ int Main(int argc, char** argv, ProblemCli<Problem> cli = {}) {
   if (saved.problem != cli.name) {
     return Fail("--model: a model of the " + saved.problem + " problem, not of " + cli.name);
   }
-  if (!ProblemFromSavedModel(saved, cli.tolerate, cli.build, &problem, &error)) {
+  if (!ProblemFromSavedModel(flags.model, saved, cli.tolerate, cli.build, &problem, &error)) {
     return Fail(error);
   }
   const std::string closed_loop = ClosedLoopFlagGiven();

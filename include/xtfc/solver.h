@@ -26,7 +26,9 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <iomanip>
 #include <memory>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -611,6 +613,59 @@ bool CheckSolvable(const Problem& problem, const SolverOptions& given, std::stri
     return false;
   }
   return true;
+}
+
+// How far, relative to |P| (Frobenius norm), a model's quadratic part may be from the LQR
+// solution P and still count as it (CheckQuadratic). A saved model holds P to 17 significant
+// digits, which read back to the same doubles; what is left to allow for is the Riccati solve
+// itself, which another machine or LAPACK rounds differently.
+constexpr double kQuadraticTolerance = 1e-8;
+
+// Whether model's quadratic part is the one Solve gives a new model of problem: with
+// origin_constraint value_gradient_hessian the problem's LQR solution P (to kQuadraticTolerance
+// of |P|), otherwise zero. For a model from elsewhere, a file above all: the loader checks its
+// shapes, not that it belongs to this problem (an edited quadratic part, or a problem renamed to
+// another of the same size, gives a V whose Hessian at 0 is not the problem's). False with the
+// reason, starting "quadratic: " (or the origin constraint's, where the problem has no P). lqr,
+// if given, is the problem's (SolveLqr(problem)), which is otherwise solved here.
+template <typename Problem>
+bool CheckQuadratic(const Problem& problem, const ValueModel& model, std::string* error,
+                    const LqrResult* given_lqr = nullptr) {
+  constexpr int n = Problem::kNumStates;
+  const Eigen::MatrixXd& quadratic = model.quadratic();
+  if (quadratic.rows() != n || quadratic.cols() != n) {
+    *error = "quadratic: must be " + std::to_string(n) + " x " + std::to_string(n);
+    return false;
+  }
+  const bool hessian =
+      model.options().origin_constraint == OriginConstraint::kValueGradientHessian;
+  Eigen::MatrixXd p = Eigen::MatrixXd::Zero(n, n);
+  if (hessian) {
+    LqrResult solved;
+    const LqrResult& lqr = internal::GivenOrSolvedLqr(problem, given_lqr, &solved);
+    if (!internal::OriginHessian(problem, lqr, &p, error)) return false;
+    p = 0.5 * (p + p.transpose());  // as ValueModel::set_quadratic stores it
+  }
+  Eigen::Index row = 0, col = 0;
+  const double difference = (quadratic - p).cwiseAbs().maxCoeff(&row, &col);
+  const double norm = p.norm();
+  if (hessian ? difference <= kQuadraticTolerance * norm : difference == 0) return true;
+  std::ostringstream why;
+  why << std::setprecision(3) << "quadratic: ";
+  if (hessian) {
+    why << "not the LQR solution P of this problem, which origin_constraint "
+           "value_gradient_hessian fixes: it differs by up to "
+        << difference << " (" << difference / norm << " of |P| = " << norm << "; at most "
+        << kQuadraticTolerance << "): [" << row << "][" << col << "] is "
+        << std::setprecision(17) << quadratic(row, col) << ", P's " << p(row, col);
+  } else {
+    why << "must be zero with origin_constraint "
+        << OriginConstraintToString(model.options().origin_constraint)
+        << " (only value_gradient_hessian sets it); [" << row << "][" << col << "] is "
+        << quadratic(row, col);
+  }
+  *error = why.str();
+  return false;
 }
 
 // The whole of Algorithm 1 over the training region (training_region.h): samples the points in
