@@ -55,12 +55,17 @@ int VerifyModel(const Problem& problem, const SavedModel& saved) {
       return Fail("--starts: " + std::to_string(starts.rows()) + " rows, over " +
                   std::to_string(kMaxStarts));
     }
+    const Policy<Problem> policy(problem, saved.model);
     for (int r = 0; r < starts.rows(); ++r) {
       if (starts.row(r).isZero(0)) {
         // J_opt = V = 0 there: no relative error is defined.
         return Fail("--starts: row " + std::to_string(r + 1) +
                     " is the origin, the equilibrium; give starts away from it");
       }
+      const std::string why =
+          StartError(problem, &policy, saved.training_lower, saved.training_upper,
+                     "the model's training box", starts.row(r).data());
+      if (!why.empty()) return Fail("--starts: row " + std::to_string(r + 1) + ": " + why);
     }
   } else {
     if (FLAGS_num_starts < 1 || FLAGS_num_starts > kMaxStarts) {

@@ -280,6 +280,8 @@ TEST_F(DriverTest, BadInputFailsCleanly) {
       {"--verify_neighbours=2", "--verify_neighbours: sets the verification"},
       {"--verify_learned_guess=false", "--verify_learned_guess: sets the verification"},
       {"--x0=0,0", "--x0: the origin is the equilibrium"},
+      {"--x0=1e308,1e308", "--x0: the running cost r(x) is not finite there"},
+      {"--x0=1e20,0", "--x0: it lies 1e+20 half widths outside the domain (at most 1000)"},
       {"--ode_abs_tolerance=1e-300", "--ode_abs_tolerance: must be in [1e-15, 1]"},
       {"--output_step=nan", "--output_step: must be a non-negative number"},
       // Every run is kept at every output step: 3 x 11 x 1e7 samples.
@@ -1061,11 +1063,20 @@ TEST_F(DriverTest, EvalRejectsBadInput) {
       {"--model=" + (dir_ / "inverted.json").string() + ok,
        "'domain': lower[0] is not below upper[0]"},
       {"--model=" + model.string() + " --x0=0,0", "--x0: the origin is the equilibrium"},
+      // Starts where r or V overflow, or absurdly far out, are refused before any solver runs
+      // (not left to Ceres, which logs its own lines when the dynamics overflow).
+      {"--model=" + model.string() + " --x0=1e308,1e308",
+       "--x0: the running cost r(x) is not finite there"},
+      {"--model=" + model.string() + " --x0=1e20,0",
+       "--x0: it lies 1e+20 half widths outside the model's training box (at most 1000)"},
+      {"--model=" + (dir_ / "extreme.json").string() + " --x0=0.5,0.5",
+       "--x0: the model's V, grad V or u is not finite there"},
   };
   for (const auto& c : outputs) {
     const Result r = Run(XTFC_EVAL, c.args);
     EXPECT_EQ(r.code, 1) << c.args;
     EXPECT_NE(r.err.find(c.expect), std::string::npos) << c.args << ": " << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << c.args << ": " << r.err;
   }
   EXPECT_EQ(Slurp(dir_ / "target.csv"), "kept\n");
   EXPECT_TRUE(fs::is_symlink(dir_ / "link.csv"));
@@ -1076,10 +1087,16 @@ TEST_F(DriverTest, EvalRejectsBadInput) {
   // The origin is refused as a verification start too, and a driver's names for xtfc_verify's
   // own flags are not ignored.
   std::ofstream(dir_ / "origin.csv") << "x1,x2\n0.5,0.5\n0,0\n";
+  std::ofstream(dir_ / "huge.csv") << "x1,x2\n0.5,0.5\n1e308,1e308\n";
+  std::ofstream(dir_ / "far.csv") << "x1,x2\n-5000,0.5\n";
   const struct {
     std::string args, expect;
   } verifications[] = {
       {"--starts=" + (dir_ / "origin.csv").string(), "--starts: row 2 is the origin"},
+      {"--starts=" + (dir_ / "huge.csv").string(),
+       "--starts: row 2: the running cost r(x) is not finite there"},
+      {"--starts=" + (dir_ / "far.csv").string(),
+       "--starts: row 1: it lies 5e+03 half widths outside the model's training box"},
       {"--starts=" + (dir_ / "ok.csv").string() + " --num_starts=3",
        "--num_starts: not with --starts"},
       {"--verify_starts=5", "--verify_starts: a driver's flag; xtfc_verify's is --num_starts"},
@@ -1091,6 +1108,7 @@ TEST_F(DriverTest, EvalRejectsBadInput) {
                                           " --output_dir=" + (dir_ / "never").string());
     EXPECT_EQ(r.code, 1) << c.args;
     EXPECT_NE(r.err.find(c.expect), std::string::npos) << c.args << ": " << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << c.args << ": " << r.err;
     EXPECT_FALSE(fs::exists(dir_ / "never")) << c.args;
   }
   // A driver on its saved model: --points evaluates, so verification flags beside it are refused.

@@ -362,6 +362,75 @@ std::optional<BasisFitReport> BasisFitIfAsked(const ValueModel& model,
 // starts in the domain.
 bool StartsFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
                      PointMatrix* starts, std::string* error);
+
+// How many of its half widths a start may lie outside the training box (StartError). V is fitted
+// in the box (the training region grows it to 3 domain half widths at most); far beyond it the
+// trajectory optimiser meets dynamics that overflow, and Ceres logs its own lines and gives up
+// (the nonlinear problem's cubic drift, from a million half widths). 1000 leaves a margin.
+constexpr double kMaxStartOffset = 1e3;
+
+// Why x cannot start a closed loop or a trajectory optimisation, or "" if it can: the running
+// cost r(x) and the dynamics A(x), B(x) must be finite there and, given a policy, V, grad V, u
+// and the closed loop's A(x) + B(x) u; and x must lie within kMaxStartOffset half widths of
+// the box lower..upper, which box names ("the model's training box", or "the domain" before
+// training).
+template <typename Problem>
+std::string StartError(const Problem& problem, const Policy<Problem>* policy,
+                       const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
+                       const std::string& box, const double* x) {
+  constexpr int n = Problem::kNumStates;
+  constexpr int m = Problem::kNumControls;
+  if (!std::isfinite(problem.StateCost(x))) return "the running cost r(x) is not finite there";
+  Eigen::Matrix<double, n, 1> a;
+  Eigen::Matrix<double, n, m, (m == 1 ? Eigen::ColMajor : Eigen::RowMajor)> b;
+  problem.Drift(x, a.data());
+  problem.InputMatrix(x, b.data());  // row-major, B_ik = b[i * m + k] (problem.h)
+  if (!a.allFinite() || !b.allFinite()) return "the dynamics A(x), B(x) are not finite there";
+  if (policy != nullptr) {
+    Eigen::Matrix<double, m, 1> u;
+    Eigen::Matrix<double, n, 1> vx;
+    const double v = policy->Evaluate(x, u.data(), vx.data());
+    if (!std::isfinite(v) || !u.allFinite() || !vx.allFinite()) {
+      return "the model's V, grad V or u is not finite there";
+    }
+    if (!(a + b * u).allFinite()) {
+      return "the closed loop's x' = A(x) + B(x) u(x) is not finite there";
+    }
+  }
+  double offset = 0;
+  for (int i = 0; i < n; ++i) {
+    // Halves first: upper - lower may overflow.
+    const double half = 0.5 * upper[i] - 0.5 * lower[i];
+    offset = std::max(offset, std::max(lower[i] - x[i], x[i] - upper[i]) / half);
+  }
+  if (offset > kMaxStartOffset) {
+    std::ostringstream why;
+    why << std::setprecision(3) << "it lies " << offset << " half widths outside " << box
+        << " (at most " << std::setprecision(6) << kMaxStartOffset
+        << "), far from where V is fitted";
+    return why.str();
+  }
+  return "";
+}
+
+// StartError for the closed loop's starts (--x0, then the --mc_trajectories ones): false with
+// "--x0: ..." or "--mc_trajectories: start k: ..." for the first that cannot start.
+template <typename Problem>
+bool CheckClosedLoopStarts(const Problem& problem, const Policy<Problem>* policy,
+                           const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
+                           const std::string& box, const PointMatrix& starts,
+                           std::string* error) {
+  for (int r = 0; r < starts.rows(); ++r) {
+    const std::string why = StartError(problem, policy, lower, upper, box, starts.row(r).data());
+    if (!why.empty()) {
+      *error = (r == 0 ? std::string("--x0: ")
+                       : "--mc_trajectories: start " + std::to_string(r) + ": ") + why;
+      return false;
+    }
+  }
+  return true;
+}
+
 // Checks, before any work is done, that --output_dir can be created or written (no directory in
 // an output's place) and that --save_model can be written; creates nothing.
 bool PrepareOutputs(std::string* error);
@@ -393,7 +462,9 @@ int Run(const std::string& name, const Problem& problem) {
   // summary) the assessment.
   const LqrResult lqr = SolveLqr(problem);
   if (!SimulationFromFlags(&record.simulation, &error, &lqr)) return Fail(error);
-  if (!StartsFromFlags(record.domain_lower, record.domain_upper, &record.starts, &error)) {
+  if (!StartsFromFlags(record.domain_lower, record.domain_upper, &record.starts, &error) ||
+      !CheckClosedLoopStarts<Problem>(problem, nullptr, record.domain_lower, record.domain_upper,
+                                      "the domain", record.starts, &error)) {
     return Fail(error);
   }
   if (!VerificationFromFlags(record.domain_lower, record.domain_upper, &record.verify_options,
@@ -461,7 +532,10 @@ int SimulateSavedModel(const Problem& problem, const SavedModel& saved,
   SimulationOptions simulation;
   if (!SimulationFromFlags(&simulation, &error, &lqr)) return Fail(error);
   PointMatrix starts;
-  if (!StartsFromFlags(saved.domain_lower, saved.domain_upper, &starts, &error)) {
+  const Policy<Problem> policy(problem, saved.model);
+  if (!StartsFromFlags(saved.domain_lower, saved.domain_upper, &starts, &error) ||
+      !CheckClosedLoopStarts(problem, &policy, saved.training_lower, saved.training_upper,
+                             "the model's training box", starts, &error)) {
     return Fail(error);
   }
   if (!PrepareOutputs(&error)) return Fail(error);
