@@ -281,7 +281,7 @@ TEST_F(DriverTest, BadInputFailsCleanly) {
       {"--verify_learned_guess=false", "--verify_learned_guess: sets the verification"},
       {"--x0=0,0", "--x0: the origin is the equilibrium"},
       {"--x0=1e308,1e308", "--x0: the running cost r(x) is not finite there"},
-      {"--x0=1e20,0", "--x0: it lies 1e+20 half widths outside the domain (at most 1000)"},
+      {"--x0=1e20,0", "--x0: it lies 1e+20 half widths outside the domain (at most 10)"},
       {"--ode_abs_tolerance=1e-300", "--ode_abs_tolerance: must be in [1e-15, 1]"},
       {"--output_step=nan", "--output_step: must be a non-negative number"},
       // Every run is kept at every output step: 3 x 11 x 1e7 samples.
@@ -1068,7 +1068,7 @@ TEST_F(DriverTest, EvalRejectsBadInput) {
       {"--model=" + model.string() + " --x0=1e308,1e308",
        "--x0: the running cost r(x) is not finite there"},
       {"--model=" + model.string() + " --x0=1e20,0",
-       "--x0: it lies 1e+20 half widths outside the model's training box (at most 1000)"},
+       "--x0: it lies 1e+20 half widths outside the model's training box (at most 10)"},
       {"--model=" + (dir_ / "extreme.json").string() + " --x0=0.5,0.5",
        "--x0: the model's V, grad V or u is not finite there"},
   };

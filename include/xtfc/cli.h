@@ -364,10 +364,11 @@ bool StartsFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
                      PointMatrix* starts, std::string* error);
 
 // How many of its half widths a start may lie outside the training box (StartError). V is fitted
-// in the box (the training region grows it to 3 domain half widths at most); far beyond it the
-// trajectory optimiser meets dynamics that overflow, and Ceres logs its own lines and gives up
-// (the nonlinear problem's cubic drift, from a million half widths). 1000 leaves a margin.
-constexpr double kMaxStartOffset = 1e3;
+// in the box (the training region grows it to 3 domain half widths at most), so beyond this its
+// value and its policy are extrapolation; further out the trajectory optimiser's solves grow long
+// (detumbling: minutes at 100 half widths) and then meet dynamics that overflow, where Ceres logs
+// its own lines and gives up (the nonlinear problem's cubic drift, from a million).
+constexpr double kMaxStartOffset = 10;
 
 // Why x cannot start a closed loop or a trajectory optimisation, or "" if it can: the running
 // cost r(x) and the dynamics A(x), B(x) must be finite there and, given a policy, V, grad V, u
