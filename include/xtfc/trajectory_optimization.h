@@ -44,8 +44,10 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <iomanip>
 #include <limits>
 #include <memory>
+#include <sstream>
 #include <string>
 #include <type_traits>
 #include <utility>
@@ -580,8 +582,11 @@ class ShootingProblem {
       }
       previous = worst;
     }
-    *error = "trajectory optimisation: the constraints did not close (max defect " +
-             std::to_string(MaxDefect()) + ")";
+    std::ostringstream why;
+    why << std::setprecision(3)
+        << "trajectory optimisation: the constraints did not close (max defect " << MaxDefect()
+        << ")";
+    *error = why.str();
     return false;
   }
 
