@@ -365,9 +365,9 @@ bool StartsFromFlags(const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
 
 // How many of its half widths a start may lie outside the training box (StartError). V is fitted
 // in the box (the training region grows it to 3 domain half widths at most), so beyond this its
-// value and its policy are extrapolation; further out the trajectory optimiser's solves grow long
-// (detumbling: minutes at 100 half widths) and then meet dynamics that overflow, where Ceres logs
-// its own lines and gives up (the nonlinear problem's cubic drift, from a million).
+// value and its policy are extrapolation; further out the trajectory optimiser's horizons and
+// meshes grow with the start's scale, and then it meets dynamics that overflow, where Ceres logs
+// its own lines and gives up (README, bad input).
 constexpr double kMaxStartOffset = 10;
 
 // Why x cannot start a closed loop or a trajectory optimisation, or "" if it can: the running
