@@ -49,6 +49,7 @@ add_library(xtfc
   src/sampling.cc
   src/simulation.cc
   src/solver.cc
+  src/spline_grid.cc
   src/rollout_costs.cc
   src/training_region.cc
   src/trajectory_optimization.cc

@@ -31,6 +31,19 @@ const xtfc::SolverOptions kDefaults;
 }  // namespace
 
 // The value model.
+DEFINE_string(basis, xtfc::BasisToString(kDefaults.model.basis),
+              "The basis of V: neurons (random swish-family features, the paper) or spline "
+              "(tensor cubic B-splines on a grid over the training box, up to 4 states; README, "
+              "\"The spline basis\").");
+DEFINE_double(spline_spacing, kDefaults.model.spline_spacing,
+              "--basis=spline: cell width per state relative to the domain's half width; 0: "
+              "from the number of states (0.025 at 2, 0.1 at 3).");
+DEFINE_int32(spline_points_per_cell, kDefaults.spline_points_per_cell,
+             "--basis=spline: collocation points in each cell of the grid, on top of "
+             "--num_points.");
+DEFINE_double(spline_weight_exponent, kDefaults.spline_weight_exponent,
+              "--basis=spline: residuals weighted by (mean r / r(x))^e; this is e, 0: from the "
+              "number of states (1 up to 2, 2 above).");
 DEFINE_int32(num_hidden, kDefaults.model.num_hidden,
              "Hidden neurons N of the ELM; 0: from the number of states (100 up to 2, 1000 "
              "from 6).");
@@ -1535,6 +1548,18 @@ bool CheckMemory(int num_points, int num_hidden, double point_share, int data_ro
 
 bool OptionsFromFlags(int num_states, SolverOptions* options, std::string* error) {
   ValueModelOptions& model = options->model;
+  if (!StringToBasis(FLAGS_basis, &model.basis)) {
+    *error = BadChoice("basis", FLAGS_basis, "neurons, spline");
+    return false;
+  }
+  if (model.basis == Basis::kSpline && num_states > kMaxSplineStates) {
+    *error = "--basis=spline takes at most " + std::to_string(kMaxSplineStates) +
+             " states; this problem has " + std::to_string(num_states);
+    return false;
+  }
+  model.spline_spacing = FLAGS_spline_spacing;
+  options->spline_points_per_cell = FLAGS_spline_points_per_cell;
+  options->spline_weight_exponent = FLAGS_spline_weight_exponent;
   model.num_hidden = FLAGS_num_hidden;
   if (!StringToActivation(FLAGS_activation, &model.activation)) {
     *error = BadChoice("activation", FLAGS_activation, "swish, tanh");
@@ -1662,6 +1687,26 @@ bool OptionsFromFlags(int num_states, SolverOptions* options, std::string* error
   c.max_lm_diagonal = FLAGS_max_lm_diagonal;
   c.minimizer_progress_to_stdout = FLAGS_progress || VLOG_IS_ON(1);
   if (c.minimizer_progress_to_stdout) c.logging_type = ceres::PER_MINIMIZER_ITERATION;
+  if (model.basis == Basis::kSpline) {
+    // The spline's defaults for the Ceres flags left unset; a flag given is kept, even at the
+    // neurons' default value.
+    ceres::Solver::Options spline = c;
+    internal::UseSplineCeresDefaults(&spline);
+    auto unset = [](const char* flag) {
+      return gflags::GetCommandLineFlagInfoOrDie(flag).is_default;
+    };
+    if (unset("linear_solver")) c.linear_solver_type = spline.linear_solver_type;
+    if (unset("trust_region_strategy")) {
+      c.trust_region_strategy_type = spline.trust_region_strategy_type;
+    }
+    if (unset("initial_trust_region_radius")) {
+      c.initial_trust_region_radius = spline.initial_trust_region_radius;
+    }
+    if (unset("min_lm_diagonal")) c.min_lm_diagonal = spline.min_lm_diagonal;
+    if (unset("max_lm_diagonal")) c.max_lm_diagonal = spline.max_lm_diagonal;
+    if (unset("max_num_iterations")) c.max_num_iterations = spline.max_num_iterations;
+    options->spline_ceres_defaults = false;
+  }
   // The sizes and scale resolved here, so that the banner, the memory check and the outputs
   // show what runs.
   *options = options->ForDimension(num_states);
@@ -1673,6 +1718,8 @@ bool OptionsFromFlags(int num_states, SolverOptions* options, std::string* error
   const double share =
       options->region.type == TrainingRegion::kTrajectories ? options->region.point_share : 0.0;
   const int data_rows = options->rollouts.starts * options->rollouts.per_trajectory;
+  // The spline's matrices are sparse; its grid's size is checked where it is built.
+  if (model.basis == Basis::kSpline) return true;
   return CheckMemory(options->num_points, options->model.num_hidden, share, data_rows, error);
 }
 
@@ -2019,13 +2066,22 @@ int Report(const RunRecord& r) {
   const SolverOptions& o = r.options;
   std::ostringstream out;
   out << std::setprecision(3);
-  out << "xtfc " << r.problem << ": " << s.num_hidden << " neurons ("
-      << ActivationToString(o.model.activation) << ", slope " << o.model.slope << ", "
-      << OriginConstraintToString(o.model.origin_constraint) << "), " << s.num_points << " "
-      << SamplingToString(o.sampling) << " points\n";
-  out << "  warm start " << WarmStartToString(o.warm_start) << "    " << s.warm_start_seconds
-      << " s, cost " << s.warm_start_cost << "\n";
-  if (o.policy_iterations > 0) {
+  const bool spline = r.model.is_spline();
+  if (spline) {
+    const Eigen::VectorXi& cells = r.model.grid().cells();
+    out << "xtfc " << r.problem << ": spline basis, " << s.num_hidden << " coefficients (cells";
+    for (int i = 0; i < cells.size(); ++i) out << (i > 0 ? " x " : " ") << cells[i];
+    out << ", spacing " << o.model.spline_spacing << "), " << s.num_points << " points\n";
+    out << "  set-up (LQR start) " << s.warm_start_seconds << " s\n";
+  } else {
+    out << "xtfc " << r.problem << ": " << s.num_hidden << " neurons ("
+        << ActivationToString(o.model.activation) << ", slope " << o.model.slope << ", "
+        << OriginConstraintToString(o.model.origin_constraint) << "), " << s.num_points << " "
+        << SamplingToString(o.sampling) << " points\n";
+    out << "  warm start " << WarmStartToString(o.warm_start) << "    " << s.warm_start_seconds
+        << " s, cost " << s.warm_start_cost << "\n";
+  }
+  if (o.policy_iterations > 0 && !spline) {
     out << "  policy iteration   " << s.policy_iterations << " of " << o.policy_iterations
         << " steps, "
         << s.policy_iteration_seconds << " s, cost " << s.initial_cost << "\n";

@@ -20,6 +20,10 @@ const std::pair<const char*, OriginConstraint> kOriginConstraints[] = {
     {"value_and_gradient", OriginConstraint::kValueAndGradient},
     {"value_gradient_hessian", OriginConstraint::kValueGradientHessian},
 };
+const std::pair<const char*, Basis> kBases[] = {
+    {"neurons", Basis::kNeurons},
+    {"spline", Basis::kSpline},
+};
 const std::pair<const char*, ControlLimitType> kControlLimitTypes[] = {
     {"none", ControlLimitType::kNone},
     {"clip", ControlLimitType::kClip},
@@ -75,6 +79,11 @@ bool StringToOriginConstraint(std::string value, OriginConstraint* out) {
 const char* OriginConstraintToString(OriginConstraint value) {
   return internal::NameOf(value, kOriginConstraints);
 }
+
+bool StringToBasis(std::string value, Basis* out) {
+  return internal::LookUp(std::move(value), kBases, out);
+}
+const char* BasisToString(Basis value) { return internal::NameOf(value, kBases); }
 
 bool StringToControlLimitType(std::string value, ControlLimitType* out) {
   return internal::LookUp(std::move(value), kControlLimitTypes, out);

@@ -89,6 +89,16 @@ std::string ModelText(const SavedModel& saved) {
   j["training_box"] = {
       {"lower", VectorToJson(trained ? saved.training_lower : saved.domain_lower)},
       {"upper", VectorToJson(trained ? saved.training_upper : saved.domain_upper)}};
+  j["basis"] = BasisToString(o.basis);
+  if (model.is_spline()) {
+    const SplineGrid& grid = model.grid();
+    json cells = json::array();
+    for (int i = 0; i < grid.num_states(); ++i) cells.push_back(grid.cells()[i]);
+    j["spline_grid"] = {{"lower", VectorToJson(grid.lower())},
+                        {"upper", VectorToJson(grid.upper())},
+                        {"cells", cells}};
+    j["spline_spacing"] = o.spline_spacing;
+  }
   j["activation"] = ActivationToString(o.activation);
   j["slope"] = o.slope;
   j["origin_constraint"] = OriginConstraintToString(o.origin_constraint);
@@ -96,7 +106,7 @@ std::string ModelText(const SavedModel& saved) {
   j["bias_scale"] = o.bias_scale;
   j["seed"] = o.seed;
   json weights = json::array();
-  for (int r = 0; r < model.num_hidden(); ++r) {
+  for (int r = 0; r < model.weights().rows(); ++r) {
     weights.push_back(VectorToJson(model.weights().row(r).transpose()));
   }
   j["weights"] = weights;
@@ -195,8 +205,59 @@ bool LoadModel(const std::string& path, SavedModel* saved, std::string* error) {
   options.weight_scale = j["weight_scale"].get<double>();
   options.bias_scale = j["bias_scale"].get<double>();
   if (j.contains("seed") && j["seed"].is_number_unsigned()) options.seed = j["seed"].get<uint64_t>();
+  // Files without a basis are the neurons' (written before the spline existed).
+  if (j.contains("basis") &&
+      (!j["basis"].is_string() || !StringToBasis(j["basis"].get<std::string>(), &options.basis))) {
+    return fail("'basis' must be \"neurons\" or \"spline\"");
+  }
+  if (j.contains("spline_spacing")) {
+    if (!j["spline_spacing"].is_number()) return fail("'spline_spacing' must be a number");
+    options.spline_spacing = j["spline_spacing"].get<double>();
+  }
   std::string reason;
   if (!options.IsValid(&reason)) return fail(reason);
+  SplineGrid grid;
+  if (options.basis == Basis::kSpline) {
+    if (n > kMaxSplineStates) {
+      return fail("a spline model has at most " + std::to_string(kMaxSplineStates) + " states");
+    }
+    const json* box = j.contains("spline_grid") ? &j["spline_grid"] : nullptr;
+    Eigen::VectorXd lower, upper;
+    if (box == nullptr || !box->is_object() || !box->contains("lower") ||
+        !box->contains("upper") || !box->contains("cells") ||
+        !JsonToVector((*box)["lower"], "spline_grid.lower", n, &lower, &reason) ||
+        !JsonToVector((*box)["upper"], "spline_grid.upper", n, &upper, &reason)) {
+      return fail(reason.empty() ? "'spline_grid' must have 'lower', 'upper' and 'cells'"
+                                 : reason);
+    }
+    const json& cells_json = (*box)["cells"];
+    Eigen::VectorXi cells(n);
+    if (!cells_json.is_array() || static_cast<int>(cells_json.size()) != n) {
+      return fail("'spline_grid.cells' must be " + std::to_string(n) + " positive integers");
+    }
+    for (int i = 0; i < n; ++i) {
+      if (!cells_json[i].is_number_integer() || cells_json[i].get<int64_t>() < 1 ||
+          cells_json[i].get<int64_t>() > kMaxSplineCoefficients) {
+        return fail("'spline_grid.cells' must be " + std::to_string(n) + " positive integers");
+      }
+      cells[i] = cells_json[i].get<int>();
+      if (!(lower[i] < upper[i])) {
+        return fail("'spline_grid': lower[" + std::to_string(i) + "] is not below upper[" +
+                    std::to_string(i) + "]");
+      }
+    }
+    const double count = SplineGrid::CountCoefficients(cells);
+    if (!(count <= kMaxSplineCoefficients)) {
+      return fail("'spline_grid' has more than " +
+                  std::to_string(static_cast<long long>(kMaxSplineCoefficients)) +
+                  " coefficients");
+    }
+    if (count != num_hidden) {
+      return fail("'num_hidden' must be the spline grid's coefficients, prod(cells + 3) = " +
+                  std::to_string(static_cast<long long>(count)));
+    }
+    grid = SplineGrid(lower, upper, cells);
+  }
 
   Eigen::VectorXd biases, beta, row;
   auto rows_of = [&](const json& rows, int count) {
@@ -206,16 +267,18 @@ bool LoadModel(const std::string& path, SavedModel* saved, std::string* error) {
     }
     return true;
   };
-  if (!j.contains("weights") || !rows_of(j["weights"], num_hidden)) {
-    return fail("'weights' must be " + std::to_string(num_hidden) + " rows of " +
+  const int num_neurons = options.basis == Basis::kSpline ? 0 : num_hidden;
+  if (!j.contains("weights") || !rows_of(j["weights"], num_neurons)) {
+    return fail("'weights' must be " + std::to_string(num_neurons) + " rows of " +
                 std::to_string(n) + " numbers");
   }
-  Eigen::MatrixXd weights(num_hidden, n);
-  for (int r = 0; r < num_hidden; ++r) {
+  Eigen::MatrixXd weights(num_neurons, n);
+  for (int r = 0; r < num_neurons; ++r) {
     if (!JsonToVector(j["weights"][r], "weights row", n, &row, &reason)) return fail(reason);
     weights.row(r) = row.transpose();
   }
-  if (!j.contains("biases") || !JsonToVector(j["biases"], "biases", num_hidden, &biases, &reason)) {
+  if (!j.contains("biases") ||
+      !JsonToVector(j["biases"], "biases", num_neurons, &biases, &reason)) {
     return fail(j.contains("biases") ? reason : "missing 'biases'");
   }
   if (!j.contains("beta") || !JsonToVector(j["beta"], "beta", num_hidden, &beta, &reason)) {
@@ -275,7 +338,8 @@ bool LoadModel(const std::string& path, SavedModel* saved, std::string* error) {
   }
   saved->problem = j["problem"].get<std::string>();
   saved->num_controls = j["num_controls"].get<int>();
-  saved->model = ValueModel(options, weights, biases, beta);
+  saved->model = options.basis == Basis::kSpline ? ValueModel(options, grid, beta)
+                                                 : ValueModel(options, weights, biases, beta);
   saved->model.set_quadratic(quadratic);
   return true;
 }

@@ -82,6 +82,10 @@ SolverOptions SolverOptions::ForDimension(int num_states) const {
   SolverOptions options = *this;
   options.model = model.ForDimension(num_states);
   if (options.num_points == 0) options.num_points = DefaultNumPoints(num_states);
+  if (options.model.basis == Basis::kSpline) {
+    if (options.spline_ceres_defaults) internal::UseSplineCeresDefaults(&options.ceres);
+    return options;
+  }
   if (options.cgnr_from_neurons > 0 && options.model.num_hidden >= options.cgnr_from_neurons &&
       options.whiten && options.ceres.linear_solver_type == ceres::DENSE_NORMAL_CHOLESKY) {
     options.ceres.linear_solver_type = ceres::CGNR;
@@ -93,6 +97,15 @@ bool SolverOptions::IsValid(std::string* error) const {
   if (!model.IsValid(error)) return false;
   if (!region.IsValid(error)) return false;
   if (!rollouts.IsValid(error)) return false;
+  if (spline_points_per_cell < 1) {
+    *error = "spline_points_per_cell must be positive, got " +
+             std::to_string(spline_points_per_cell);
+    return false;
+  }
+  if (!(std::isfinite(spline_weight_exponent) && spline_weight_exponent >= 0)) {
+    *error = "spline_weight_exponent must be non-negative and finite (0: from the dimension)";
+    return false;
+  }
   if (cgnr_from_neurons < 0) {
     *error = "cgnr_from_neurons must be >= 0 (0: never), got " + std::to_string(cgnr_from_neurons);
     return false;
@@ -262,6 +275,48 @@ bool RegularizedLeastSquares(Eigen::MatrixXd* stacked, const Eigen::VectorXd& b,
     *error = "least squares solution is not finite; raise the regularization";
     return false;
   }
+  return true;
+}
+
+void UseSplineCeresDefaults(ceres::Solver::Options* ceres) {
+  const SolverOptions neurons;
+  const ceres::Solver::Options& d = neurons.ceres;
+  if (ceres->linear_solver_type == d.linear_solver_type) {
+    ceres->linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  }
+  if (ceres->trust_region_strategy_type == d.trust_region_strategy_type) {
+    ceres->trust_region_strategy_type = ceres::DOGLEG;
+  }
+  if (ceres->initial_trust_region_radius == d.initial_trust_region_radius) {
+    ceres->initial_trust_region_radius = 1e10;
+  }
+  if (ceres->min_lm_diagonal == d.min_lm_diagonal) ceres->min_lm_diagonal = 1e-6;
+  if (ceres->max_lm_diagonal == d.max_lm_diagonal) ceres->max_lm_diagonal = 1e32;
+  if (ceres->max_num_iterations == d.max_num_iterations) ceres->max_num_iterations = 100;
+}
+
+bool RecordRefinement(const ValueModel& model, SolverSummary* summary) {
+  if (!summary->ceres.IsSolutionUsable()) {
+    // Near the Gauss-Newton fixed point (policy iteration often leaves it there) the LM steps
+    // can all come out "invalid" (a model cost change of zero up to rounding), and Ceres then
+    // reports FAILURE although the parameters hold its last accepted, best point. Keep that
+    // point when it is finite and no worse than the start, and say so; otherwise fail.
+    const double final_cost = summary->ceres.final_cost;
+    if (!model.beta().allFinite() || !std::isfinite(final_cost) ||
+        !(final_cost <= summary->ceres.initial_cost)) {
+      summary->message = "ceres: " + summary->ceres.message;
+      return false;
+    }
+    summary->refinement_note = "ceres stopped early (" + summary->ceres.message +
+                               "); kept its last accepted point";
+    summary->outcome = SolveOutcome::kKeptLastAcceptedPoint;
+  } else {
+    summary->outcome = summary->ceres.termination_type == ceres::NO_CONVERGENCE
+                           ? SolveOutcome::kNotConverged
+                           : SolveOutcome::kConverged;
+  }
+  summary->final_cost = summary->ceres.final_cost;
+  summary->iterations = std::max(0, static_cast<int>(summary->ceres.iterations.size()) - 1);
   return true;
 }
 

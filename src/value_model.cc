@@ -1,5 +1,6 @@
 #include "xtfc/value_model.h"
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <sstream>
@@ -17,6 +18,14 @@ bool ValueModelOptions::IsValid(std::string* error) const {
         << weight_scale;
   } else if (!(std::isfinite(bias_scale) && bias_scale >= 0)) {
     out << "bias_scale must be non-negative and finite, got " << bias_scale;
+  } else if (!(std::isfinite(spline_spacing) && spline_spacing >= 0)) {
+    out << "spline_spacing must be positive and finite (or 0: from the dimension), got "
+        << spline_spacing;
+  } else if (basis == Basis::kSpline &&
+             origin_constraint != OriginConstraint::kValueGradientHessian) {
+    // Its warm start is beta = 0, which is the LQR value only with the Hessian pinned.
+    out << "basis: spline needs origin_constraint value_gradient_hessian, got "
+        << OriginConstraintToString(origin_constraint);
   } else {
     return true;
   }
@@ -41,8 +50,15 @@ double DefaultWeightScale(int num_states) {
   return num_states < 9 ? kByDimension[num_states] : 0.00390625;
 }
 
+double DefaultSplineSpacing(int num_states) {
+  CHECK_GT(num_states, 0);
+  constexpr double kByDimension[] = {0.01, 0.01, 0.025, 0.1, 0.25};
+  return num_states <= kMaxSplineStates ? kByDimension[num_states] : 0.25;
+}
+
 ValueModelOptions ValueModelOptions::ForDimension(int num_states) const {
   ValueModelOptions options = *this;
+  if (options.spline_spacing == 0) options.spline_spacing = DefaultSplineSpacing(num_states);
   if (options.num_hidden == 0) options.num_hidden = DefaultNumHidden(num_states);
   if (options.weight_scale == 0) options.weight_scale = DefaultWeightScale(num_states);
   return options;
@@ -83,7 +99,38 @@ ValueModel::ValueModel(const ValueModelOptions& options, const Eigen::MatrixXd& 
   CacheOriginTerms();
 }
 
+ValueModel::ValueModel(const ValueModelOptions& options, const SplineGrid& grid)
+    : ValueModel(options, grid, Eigen::VectorXd::Zero(grid.num_coefficients())) {}
+
+ValueModel::ValueModel(const ValueModelOptions& options, const SplineGrid& grid,
+                       const Eigen::VectorXd& beta)
+    : options_(options), beta_(beta), grid_(grid) {
+  CHECK(options.basis == Basis::kSpline);
+  const int n = grid.num_states();
+  CHECK_GT(n, 0);
+  CHECK_EQ(beta.size(), grid.num_coefficients());
+  options_.num_hidden = grid.num_coefficients();
+  weights_.resize(0, n);
+  quadratic_ = Eigen::MatrixXd::Zero(n, n);
+  CacheOriginTerms();
+}
+
 void ValueModel::CacheOriginTerms() {
+  if (is_spline()) {
+    const OriginConstraint c = options_.origin_constraint;
+    const bool hessian = c == OriginConstraint::kValueGradientHessian;
+    const bool gradient = c == OriginConstraint::kValueAndGradient || hessian;
+    const int n = num_states();
+    const std::vector<double> origin(n, 0.0);
+    grid_.ForEachLocalWithHessian(origin.data(), [&](int index, double value, const double* g,
+                                                     const double* h) {
+      origin_index_.push_back(index);
+      origin_value_.push_back(value);
+      for (int i = 0; i < n; ++i) origin_gradient_.push_back(gradient ? g[i] : 0.0);
+      for (int i = 0; i < n * n; ++i) origin_hessian_.push_back(hessian ? h[i] : 0.0);
+    });
+    return;
+  }
   const int num_hidden = this->num_hidden();
   sigma_at_origin_.resize(num_hidden);
   slope_at_origin_.resize(num_hidden);
@@ -100,7 +147,69 @@ void ValueModel::CacheOriginTerms() {
   }
 }
 
+void ValueModel::SplineOriginTerms(double* value, double* gradient, double* hessian) const {
+  const int n = num_states();
+  *value = 0;
+  std::fill(gradient, gradient + n, 0.0);
+  std::fill(hessian, hessian + n * n, 0.0);
+  for (size_t k = 0; k < origin_index_.size(); ++k) {
+    const double c = beta_[origin_index_[k]];
+    *value += c * origin_value_[k];
+    for (int i = 0; i < n; ++i) gradient[i] += c * origin_gradient_[k * n + i];
+    for (int i = 0; i < n * n; ++i) hessian[i] += c * origin_hessian_[k * n * n + i];
+  }
+}
+
+void ValueModel::SparseFeatures(const double* x, std::vector<int>* indices,
+                                std::vector<double>* values,
+                                std::vector<double>* gradients) const {
+  CHECK(is_spline());
+  const int n = num_states();
+  indices->clear();
+  values->clear();
+  gradients->clear();
+  grid_.ForEachLocal(x, x, [&](int index, double value, const double* g) {
+    indices->push_back(index);
+    values->push_back(value);
+    gradients->insert(gradients->end(), g, g + n);
+  });
+  // Minus each origin spline's Taylor polynomial, merged into x's own entry where the two share a
+  // coefficient (near the origin).
+  const size_t local = indices->size();
+  for (size_t k = 0; k < origin_index_.size(); ++k) {
+    const double* g0 = &origin_gradient_[k * n];
+    const double* h0 = &origin_hessian_[k * n * n];
+    double taylor = origin_value_[k];
+    double taylor_gradient[kMaxSplineStates];
+    for (int i = 0; i < n; ++i) {
+      double hx = 0;
+      for (int j = 0; j < n; ++j) hx += h0[i * n + j] * x[j];
+      taylor += x[i] * (g0[i] + 0.5 * hx);
+      taylor_gradient[i] = g0[i] + hx;
+    }
+    const auto end = indices->begin() + local;
+    const auto found = std::find(indices->begin(), end, origin_index_[k]);
+    size_t at = static_cast<size_t>(found - indices->begin());
+    if (found == end) {
+      at = indices->size();
+      indices->push_back(origin_index_[k]);
+      values->push_back(0.0);
+      gradients->insert(gradients->end(), n, 0.0);
+    }
+    (*values)[at] -= taylor;
+    for (int i = 0; i < n; ++i) (*gradients)[at * n + i] -= taylor_gradient[i];
+  }
+}
+
 void ValueModel::Features(const double* x, double* phi) const {
+  if (is_spline()) {
+    std::fill(phi, phi + num_hidden(), 0.0);
+    std::vector<int> indices;
+    std::vector<double> values, gradients;
+    SparseFeatures(x, &indices, &values, &gradients);
+    for (size_t k = 0; k < indices.size(); ++k) phi[indices[k]] += values[k];
+    return;
+  }
   for (int j = 0; j < num_hidden(); ++j) {
     const double z = PreActivation(j, x);
     const double wx = z - biases_[j];
@@ -111,6 +220,22 @@ void ValueModel::Features(const double* x, double* phi) const {
 
 double ValueModel::RoundingScale(const double* x) const {
   double scale = std::abs(QuadraticValue(x));
+  if (is_spline()) {
+    const int n = num_states();
+    grid_.ForEachLocal(x, x, [&](int index, double value, const double*) {
+      scale += std::abs(beta_[index] * value);
+    });
+    for (size_t k = 0; k < origin_index_.size(); ++k) {
+      double terms = std::abs(origin_value_[k]);
+      for (int i = 0; i < n; ++i) {
+        double hx = 0;
+        for (int j = 0; j < n; ++j) hx += origin_hessian_[k * n * n + i * n + j] * x[j];
+        terms += std::abs(origin_gradient_[k * n + i] * x[i]) + 0.5 * std::abs(hx * x[i]);
+      }
+      scale += std::abs(beta_[origin_index_[k]]) * terms;
+    }
+    return scale;
+  }
   for (int j = 0; j < num_hidden(); ++j) {
     const double z = PreActivation(j, x);
     const double wx = z - biases_[j];
@@ -123,6 +248,7 @@ double ValueModel::RoundingScale(const double* x) const {
 }
 
 void ValueModel::FeatureSlopes(const double* x, double* d) const {
+  CHECK(!is_spline()) << "a spline's features are not ridge functions: use SparseFeatures";
   // The pre-activations column by column, contiguous so that it vectorises (the collocation set
   // recomputes these per point and evaluation where it does not cache them), summed in
   // PreActivation's order so that the slopes are the same to the last bit.

@@ -77,6 +77,10 @@ bool ExportC(const Problem& problem, const ValueModel& model, const Eigen::Vecto
   constexpr int n = Problem::kNumStates;
   constexpr int m = Problem::kNumControls;
   if (!options.IsValid(error)) return false;
+  if (model.is_spline()) {
+    *error = "the C export writes the neurons' one-pass evaluation; a spline model has none yet";
+    return false;
+  }
   if (model.num_states() != n || lower.size() != n || upper.size() != n) {
     *error = "the model or training box does not have the problem's " + std::to_string(n) +
              " states";

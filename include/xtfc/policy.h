@@ -30,7 +30,10 @@ class Policy {
   static constexpr int kNumControls = Problem::kNumControls;
 
   Policy(const Problem& problem, const ValueModel& model)
-      : problem_(problem), model_(model), law_(MakeControlLaw(problem)), folded_(model) {}
+      : problem_(problem),
+        model_(model),
+        law_(MakeControlLaw(problem)),
+        folded_(model.is_spline() ? FoldedValue() : FoldedValue(model)) {}
 
   const Problem& problem() const { return problem_; }
   const ValueModel& model() const { return model_; }
@@ -62,10 +65,17 @@ class Policy {
 
   // V(x) and u(x) (and grad V into vx unless null) in one pass over the neurons: what a
   // controller in a loop calls. Agrees with Value() and Control() to rounding: eps times
-  // ValueModel::RoundingScale, which is large only where the weights cancel.
+  // ValueModel::RoundingScale, which is large only where the weights cancel. (A spline model is
+  // local already: its V and gradient touch 4^n coefficients each.)
   double Evaluate(const double* x, double* u, double* vx = nullptr) const {
     double g[kNumStates];
-    const double v = folded_.Evaluate(x, g);
+    double v;
+    if (model_.is_spline()) {
+      v = model_.Value(x);
+      model_.Gradient(x, g);
+    } else {
+      v = folded_.Evaluate(x, g);
+    }
     ControlFromGradient(x, g, u);
     if (vx != nullptr) std::copy(g, g + kNumStates, vx);
     return v;

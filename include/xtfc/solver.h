@@ -134,6 +134,22 @@ struct SolverOptions {
   ceres::Solver::Options ceres;
   // Refinement is skipped when ceres.max_num_iterations is 0.
 
+  // The spline basis (model.basis = kSpline) refines on the given points plus
+  // spline_points_per_cell in each of the grid's cells, with each residual weighted by
+  // (rbar / r(x))^e relative to uniform, rbar the mean of r over the points:
+  // e = spline_weight_exponent, or where that is 0 one for up to two states and two above (README,
+  // "The spline basis").
+  int spline_points_per_cell = 4;
+  double spline_weight_exponent = 0;
+  // With the spline basis, ForDimension replaces each of these settings of ceres that still holds
+  // the neurons' default (SolverOptions()) by the spline's: SPARSE_NORMAL_CHOLESKY for
+  // DENSE_NORMAL_CHOLESKY (its steps are sparse), DOGLEG for LEVENBERG_MARQUARDT (a rejected
+  // step costs no new factorisation, and where u* switches bounds many are), an initial trust
+  // region of 1e10 for 1e4 (the LQR start is far from the limited V), Ceres' own LM diagonal
+  // range [1e-6, 1e32] for the constant 1e-32 (the spline's columns are not whitened), and 100
+  // iterations for 30. False keeps ceres as it is (the drivers resolve their flags themselves).
+  bool spline_ceres_defaults = true;
+
   // Where the HJB is enforced (training_region.h).
   TrainingRegionOptions region;
   // Step 3: V fitted to its own closed loop's realised costs next to the HJB (rollout_costs.h).
@@ -230,6 +246,19 @@ struct SolverSummary {
 
 // The machinery behind the steps below (callbacks, the least-squares kernel, the cost).
 #include "xtfc/internal/solver_internal.h"
+#include "xtfc/internal/spline_refinement.h"
+
+namespace xtfc {
+namespace internal {
+// Ceres' verdict on a refinement into summary's outcome, iterations and cost; false (with the
+// message) when it left nothing usable.
+bool RecordRefinement(const ValueModel& model, SolverSummary* summary);
+// SolverOptions::spline_ceres_defaults: each of ceres' settings that holds the neurons' default
+// replaced by the spline's.
+void UseSplineCeresDefaults(ceres::Solver::Options* ceres);
+
+}  // namespace internal
+}  // namespace xtfc
 
 namespace xtfc {
 
@@ -406,28 +435,7 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
   ceres::Solve(ceres_options, &problem, &summary->ceres);
   if (whiten) *model->mutable_beta() = whitened->CurrentBeta();
   summary->whitened = whiten;
-  if (!summary->ceres.IsSolutionUsable()) {
-    // Near the Gauss-Newton fixed point (policy iteration often leaves it there) the LM steps
-    // can all come out "invalid" (a model cost change of zero up to rounding), and Ceres then
-    // reports FAILURE although the parameters hold its last accepted, best point. Keep that
-    // point when it is finite and no worse than the start, and say so; otherwise fail.
-    const double final_cost = summary->ceres.final_cost;
-    if (!model->beta().allFinite() || !std::isfinite(final_cost) ||
-        !(final_cost <= summary->ceres.initial_cost)) {
-      summary->message = "ceres: " + summary->ceres.message;
-      return false;
-    }
-    summary->refinement_note = "ceres stopped early (" + summary->ceres.message +
-                               "); kept its last accepted point";
-    summary->outcome = SolveOutcome::kKeptLastAcceptedPoint;
-  } else {
-    summary->outcome = summary->ceres.termination_type == ceres::NO_CONVERGENCE
-                           ? SolveOutcome::kNotConverged
-                           : SolveOutcome::kConverged;
-  }
-  summary->final_cost = summary->ceres.final_cost;
-  summary->iterations = std::max(0, static_cast<int>(summary->ceres.iterations.size()) - 1);
-  return true;
+  return internal::RecordRefinement(*model, summary);
 }
 
 // data, if given, adds its value residuals (rollout_costs.h) with options.rollouts.weight.
@@ -441,6 +449,126 @@ bool Refine(const CollocationSet<n, m>& set, const ControlLaw<m>& law,
   }
   return Refine(set, law, options, model, summary, whitening, std::move(data_rows));
 }
+
+namespace internal {
+
+// SolveOnPoints for the spline basis (spline_refinement.h): the grid spans [lower, upper] and
+// every point.
+template <typename Problem>
+bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
+                         const PointMatrix& points, const Eigen::VectorXd& lower,
+                         const Eigen::VectorXd& upper, ValueModel* model, SolverSummary* summary,
+                         const ValueModel* initial) {
+  constexpr int n = Problem::kNumStates;
+  constexpr int m = Problem::kNumControls;
+  if constexpr (n > kMaxSplineStates) {
+    summary->message = "basis: spline takes at most " + std::to_string(kMaxSplineStates) +
+                       " states; this problem has " + std::to_string(n);
+    return false;
+  } else {
+    const Stopwatch setup;
+    if (initial != nullptr) {
+      if (!initial->is_spline()) {
+        summary->message = "the initial model must have the spline basis";
+        return false;
+      }
+      *model = *initial;
+    } else {
+      Eigen::VectorXd box_lower = lower, box_upper = upper;
+      for (int i = 0; i < n; ++i) {
+        box_lower[i] = std::min(box_lower[i], points.col(i).minCoeff());
+        box_upper[i] = std::max(box_upper[i], points.col(i).maxCoeff());
+      }
+      SplineGrid grid;
+      if (!SplineGridFor(box_lower, box_upper, InputScale(lower, upper),
+                         options.model.spline_spacing, &grid, &summary->message)) {
+        return false;
+      }
+      *model = ValueModel(options.model, grid);
+      Eigen::MatrixXd p;
+      if (!OriginHessian(problem, summary->lqr, &p, &summary->message)) return false;
+      model->set_quadratic(p);
+    }
+    summary->num_hidden = model->num_hidden();
+    const Sampling sampling =
+        options.sampling == Sampling::kGrid ? Sampling::kHalton : options.sampling;
+    const PointMatrix cells = SplineCellPoints(model->grid(), options.spline_points_per_cell,
+                                               sampling, DeriveSeed(options.sampling_seed, 300));
+    PointMatrix all(points.rows() + cells.rows(), n);
+    all << points, cells;
+    const int count = static_cast<int>(all.rows());
+    summary->num_points = count;
+
+    std::vector<SplinePoint<n, m>> data(count);
+    double mean_r = 0;
+    for (int p = 0; p < count; ++p) {
+      const double* x = all.row(p).data();
+      SplinePoint<n, m>& d = data[p];
+      problem.Drift(x, d.drift);
+      problem.InputMatrix(x, d.input);
+      d.state_cost = problem.StateCost(x);
+      model->QuadraticGradient(x, d.quadratic_gradient);
+      std::vector<double> values;
+      model->SparseFeatures(x, &d.indices, &values, &d.gradients);
+      mean_r += d.state_cost / count;
+    }
+    const double exponent =
+        options.spline_weight_exponent > 0 ? options.spline_weight_exponent : (n <= 2 ? 1 : 2);
+    const double uniform = 1.0 / std::sqrt(static_cast<double>(count));
+    // The floor keeps a point at the origin itself (r = 0) finite; there V is exact to second
+    // order and the residual vanishes with r.
+    const double floor = 1e-8 * mean_r;
+    double mean_r2 = 0;
+    for (SplinePoint<n, m>& d : data) {
+      d.weight = uniform;
+      if (mean_r > 0) d.weight *= std::pow(mean_r / std::max(d.state_cost, floor), exponent);
+      mean_r2 += std::pow(d.weight / uniform * d.state_cost, 2) / count;
+    }
+
+    const ControlLaw<m> law = MakeControlLaw(problem);
+    ceres::Problem ceres_problem;
+    double* beta = model->mutable_beta()->data();
+    std::vector<double*> blocks;
+    for (const SplinePoint<n, m>& d : data) {
+      blocks.clear();
+      for (int index : d.indices) blocks.push_back(beta + index);
+      ceres::CostFunction* cost;
+      if (options.jacobian == JacobianType::kAutoDiff) {
+        using Functor = SplineHjbFunctor<n, m>;
+        auto* autodiff =
+            new ceres::DynamicAutoDiffCostFunction<Functor, kAutoDiffStride>(new Functor(&d, &law));
+        for (size_t k = 0; k < d.indices.size(); ++k) autodiff->AddParameterBlock(1);
+        autodiff->SetNumResiduals(1);
+        cost = autodiff;
+      } else {
+        cost = new SplineHjbCostFunction<n, m>(&d, &law);
+      }
+      ceres_problem.AddResidualBlock(cost, nullptr, blocks);
+    }
+    summary->warm_start_seconds = setup.Seconds();
+
+    ceres::Solver::Options ceres_options = options.ceres;
+    CostThreshold threshold(0.5 * options.residual_tolerance * options.residual_tolerance *
+                            mean_r2);
+    if (options.residual_tolerance > 0) ceres_options.callbacks.push_back(&threshold);
+    StallStop stall(options.stall_tolerance);
+    if (options.stall_tolerance > 0) ceres_options.callbacks.push_back(&stall);
+    const Stopwatch refine;
+    if (ceres_options.max_num_iterations == 0) {
+      summary->outcome = SolveOutcome::kNotRefined;
+    } else {
+      summary->refined = true;
+      ceres::Solve(ceres_options, &ceres_problem, &summary->ceres);
+      summary->warm_start_cost = summary->ceres.initial_cost;
+      summary->initial_cost = summary->ceres.initial_cost;
+      if (!RecordRefinement(*model, summary)) return false;
+    }
+    summary->refine_seconds = refine.Seconds();
+    return true;
+  }
+}
+
+}  // namespace internal
 
 // Algorithm 1 on given collocation points: draws the model with its inputs scaled to the box
 // [lower, upper], runs Steps 1, 1b and 2. With initial (a model of the same shape, e.g. a
@@ -472,6 +600,19 @@ bool SolveOnPoints(const Problem& problem, const SolverOptions& given, const Poi
     return false;
   }
   if (!internal::ValidateDomain(lower, upper, &summary->message)) return false;
+  if (options.model.basis == Basis::kSpline) {
+    if (data != nullptr && data->costs.size() > 0) {
+      summary->message = "rollouts: the spline basis fits the HJB alone";
+      return false;
+    }
+    if (!internal::SolveSplineOnPoints(problem, options, points, lower, upper, model, summary,
+                                       initial)) {
+      return false;
+    }
+    summary->total_seconds += total.Seconds();
+    summary->success = true;
+    return true;
+  }
   if (initial != nullptr && (initial->num_states() != n || initial->beta().size() < 1 ||
                              !initial->beta().allFinite())) {
     summary->message = "the initial model must have " + std::to_string(n) +
@@ -784,6 +925,11 @@ bool Solve(const Problem& problem, const SolverOptions& given, ValueModel* model
   std::string rollout_note;
   double initial_median_gap = 0, initial_max_gap = 0;
   bool rollouts = options.rollouts.starts > 0;
+  if (rollouts && options.model.basis == Basis::kSpline) {
+    // Its data rows would be dense in the coefficients, and the spline fits the HJB itself.
+    rollouts = false;
+    summary->rollout_note = "not used with the spline basis";
+  }
   if (rollouts) {
     // Where the HJB already holds to the simulation's own accuracy there is nothing to fit.
     double mean_r2 = 0;
@@ -871,7 +1017,8 @@ bool Solve(const Problem& problem, const SolverOptions& given, ValueModel* model
   summary->region_seconds = region_seconds;
   summary->training_lower = lower;
   summary->training_upper = upper;
-  summary->num_points = static_cast<int>(points.rows());
+  // The spline's solve adds its cells' points and counts them itself.
+  if (options.model.basis != Basis::kSpline) summary->num_points = static_cast<int>(points.rows());
   summary->total_seconds = total.Seconds();
   return true;
 }

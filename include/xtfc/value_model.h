@@ -19,6 +19,14 @@
 // fixed; beta is the only parameter block Ceres sees. Inputs are scaled by the domain's half
 // widths, so weight_scale means the same for every problem.
 //
+// With options.basis = Basis::kSpline, eta is instead a tensor-product cubic B-spline on a grid
+// over the training box (spline_grid.h), beta its coefficients, and the same constrained
+// expression holds: V(x) = x^T P x + eta(x) - T2[eta](x) (or its kValue / kValueAndGradient
+// forms). A spline is local: each point touches 4^n coefficients, so a step of the refinement is
+// a sparse solve, and the grid resolves where u* switches between bounds, which random smooth
+// features fit slowly (README, "The spline basis"). weights() and biases() are then empty, and
+// num_hidden() is the number of coefficients.
+//
 //   xtfc::ValueModelOptions options;
 //   options.num_hidden = 200;
 //   xtfc::ValueModel model(options, input_scale);   // input_scale: n half widths
@@ -30,11 +38,13 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "Eigen/Core"
 #include "ceres/jet.h"
 #include "glog/logging.h"
 #include "xtfc/activation.h"
+#include "xtfc/spline_grid.h"
 
 namespace xtfc {
 
@@ -43,6 +53,15 @@ enum class OriginConstraint {
   kValueAndGradient,  // V(0) = 0 and grad V(0) = 0
   kValueGradientHessian,  // also d^2V/dx^2(0) = 2 quadratic()
 };
+
+// The basis eta is written in.
+enum class Basis {
+  kNeurons,  // random swish-family features (the paper)
+  kSpline,   // tensor-product cubic B-splines, for up to kMaxSplineStates states
+};
+// "neurons" or "spline" (case-insensitive).
+bool StringToBasis(std::string value, Basis* basis);
+const char* BasisToString(Basis basis);
 
 // "value", "value_and_gradient" or "value_gradient_hessian" (case-insensitive).
 bool StringToOriginConstraint(std::string value, OriginConstraint* constraint);
@@ -54,8 +73,18 @@ const char* OriginConstraintToString(OriginConstraint constraint);
 // slowly enough for the collocation points, sparse in many dimensions, to pin them down.
 int DefaultNumHidden(int num_states);
 double DefaultWeightScale(int num_states);
+// The spline's cell width relative to the half widths: fine enough to resolve where a bound
+// switches in one or two states, coarse enough above that 4^n coefficients a point and the
+// grid's (1/spacing)^n cells stay a sparse solve of seconds (README, "The spline basis").
+double DefaultSplineSpacing(int num_states);
 
 struct ValueModelOptions {
+  Basis basis = Basis::kNeurons;
+  // Spline basis: the cell width along each axis, relative to the domain's half width along it;
+  // 0: DefaultSplineSpacing(n). The grid spans the training box; halving the width multiplies
+  // the coefficients by 2^n.
+  double spline_spacing = 0;
+
   // Hidden neurons N; 0: DefaultNumHidden(n). More neurons lower the attainable residual until
   // the feature matrix becomes numerically rank deficient; the LM cost grows as N^2 per point
   // (README, Results).
@@ -90,9 +119,21 @@ class ValueModel {
   // divided by the input scale).
   ValueModel(const ValueModelOptions& options, const Eigen::MatrixXd& weights,
              const Eigen::VectorXd& biases, const Eigen::VectorXd& beta);
+  // A spline model on grid (options.basis must be kSpline), with beta = 0 or the given
+  // coefficients (grid.num_coefficients() of them).
+  ValueModel(const ValueModelOptions& options, const SplineGrid& grid);
+  ValueModel(const ValueModelOptions& options, const SplineGrid& grid,
+             const Eigen::VectorXd& beta);
 
   int num_states() const { return static_cast<int>(weights_.cols()); }
-  int num_hidden() const { return static_cast<int>(weights_.rows()); }
+  // Neurons, or the spline's coefficients: the size of beta.
+  int num_hidden() const {
+    return is_spline() ? grid_.num_coefficients() : static_cast<int>(weights_.rows());
+  }
+  Basis basis() const { return options_.basis; }
+  bool is_spline() const { return options_.basis == Basis::kSpline; }
+  // The spline's grid (empty for neurons).
+  const SplineGrid& grid() const { return grid_; }
   const ValueModelOptions& options() const { return options_; }
   const Eigen::MatrixXd& weights() const { return weights_; }
   const Eigen::VectorXd& biases() const { return biases_; }
@@ -113,8 +154,12 @@ class ValueModel {
 
   // phi(x), N values: V(x) = phi(x) . beta.
   void Features(const double* x, double* phi) const;
-  // d(x), N values: dphi_j/dx = d_j(x) w_j, so Vx = W^T (d .* beta).
+  // d(x), N values: dphi_j/dx = d_j(x) w_j, so Vx = W^T (d .* beta). Neurons only.
   void FeatureSlopes(const double* x, double* d) const;
+  // The spline's nonzero features at x: the coefficients' indices, phi and dphi/dx (n values per
+  // index, row after row); at most 2 * 4^n of them (x's own and the origin's).
+  void SparseFeatures(const double* x, std::vector<int>* indices, std::vector<double>* values,
+                      std::vector<double>* gradients) const;
   // sum_j |beta_j| (|sigma(z_j)| + |sigma(b_j)| + |sigma'(b_j) w_j.x| + |sigma''(b_j) (w_j.x)^2| / 2)
   // (+ |x^T P x|): the size of the terms whose rounding V's value carries. Times machine epsilon,
   // a first-order bound of V's rounding error.
@@ -128,6 +173,7 @@ class ValueModel {
 
   // Vx(x) by forward-mode autodiff of V along x (Jets of size kNumStates through sigma), for a
   // beta of scalar type T: the design card's path, independent of the closed-form sigma'.
+  // Neurons only.
   template <int kNumStates, typename T>
   void GradientByAutoDiff(const double* x, const T* beta, T* vx) const;
 
@@ -139,6 +185,14 @@ class ValueModel {
     return z;
   }
   void CacheOriginTerms();
+  // The spline's Taylor terms at the origin for the current beta: T2[eta](x) =
+  // value + gradient . x + x^T hessian x / 2, the parts the origin constraint removes (zero
+  // where it keeps them). hessian is n x n row-major.
+  void SplineOriginTerms(double* value, double* gradient, double* hessian) const;
+  template <typename T>
+  T SplineValue(const T* x) const;
+  template <typename T>
+  void SplineGradient(const T* x, T* vx) const;
 
   ValueModelOptions options_;
   Eigen::MatrixXd weights_;  // N x n
@@ -160,10 +214,64 @@ class ValueModel {
   Eigen::VectorXd slope_at_origin_;
   Eigen::VectorXd curvature_at_origin_;
   Eigen::MatrixXd quadratic_;  // n x n
+
+  SplineGrid grid_;
+  // The origin's 4^n splines: coefficient index, value, gradient (n) and Hessian (n x n), each
+  // zero where the origin constraint leaves that order alone.
+  std::vector<int> origin_index_;
+  std::vector<double> origin_value_;
+  std::vector<double> origin_gradient_;
+  std::vector<double> origin_hessian_;
 };
+
+namespace internal {
+// The scalar part of x (for a Jet, its value): the spline's cell is chosen on it.
+inline double ScalarPart(double x) { return x; }
+template <typename T, int N>
+double ScalarPart(const ceres::Jet<T, N>& x) {
+  return ScalarPart(x.a);
+}
+}  // namespace internal
+
+template <typename T>
+T ValueModel::SplineValue(const T* x) const {
+  const int n = num_states();
+  double scalar[kMaxSplineStates];
+  for (int i = 0; i < n; ++i) scalar[i] = internal::ScalarPart(x[i]);
+  T v = QuadraticValue(x);
+  grid_.ForEachLocal(x, scalar, [&](int index, const T& value, const T*) {
+    v += beta_[index] * value;
+  });
+  double s0, g0[kMaxSplineStates], h0[kMaxSplineStates * kMaxSplineStates];
+  SplineOriginTerms(&s0, g0, h0);
+  T taylor = T(s0);
+  for (int i = 0; i < n; ++i) {
+    T hx = T(0.0);
+    for (int k = 0; k < n; ++k) hx += h0[i * n + k] * x[k];
+    taylor += x[i] * (g0[i] + 0.5 * hx);
+  }
+  return v - taylor;
+}
+
+template <typename T>
+void ValueModel::SplineGradient(const T* x, T* vx) const {
+  const int n = num_states();
+  double scalar[kMaxSplineStates];
+  for (int i = 0; i < n; ++i) scalar[i] = internal::ScalarPart(x[i]);
+  double s0, g0[kMaxSplineStates], h0[kMaxSplineStates * kMaxSplineStates];
+  SplineOriginTerms(&s0, g0, h0);
+  for (int i = 0; i < n; ++i) {
+    vx[i] = T(-g0[i]);
+    for (int k = 0; k < n; ++k) vx[i] += (2.0 * quadratic_(i, k) - h0[i * n + k]) * x[k];
+  }
+  grid_.ForEachLocal(x, scalar, [&](int index, const T&, const T* gradient) {
+    for (int i = 0; i < n; ++i) vx[i] += beta_[index] * gradient[i];
+  });
+}
 
 template <typename T>
 T ValueModel::Value(const T* x) const {
+  if (is_spline()) return SplineValue(x);
   const Activation a = options_.activation;
   const double s = options_.slope;
   T v = QuadraticValue(x);
@@ -178,6 +286,10 @@ T ValueModel::Value(const T* x) const {
 
 template <typename T>
 void ValueModel::Gradient(const T* x, T* vx) const {
+  if (is_spline()) {
+    SplineGradient(x, vx);
+    return;
+  }
   const Activation a = options_.activation;
   const double s = options_.slope;
   for (int i = 0; i < num_states(); ++i) {
@@ -195,6 +307,7 @@ void ValueModel::Gradient(const T* x, T* vx) const {
 template <int kNumStates, typename T>
 void ValueModel::GradientByAutoDiff(const double* x, const T* beta, T* vx) const {
   CHECK_EQ(kNumStates, num_states());
+  CHECK(!is_spline());
   using XJet = ceres::Jet<double, kNumStates>;
   XJet xj[kNumStates];
   for (int i = 0; i < kNumStates; ++i) xj[i] = XJet(x[i], i);
