@@ -7,7 +7,7 @@ include(GoogleTest)
 # file did both in every file. The groups are balanced by their files' compile times.
 set(XTFC_UNIT_TEST_GROUPS
   "problems_test solver_test whitening_test simulation_test c_export_test lqr_test hjb_residual_test sampling_test activation_test"
-  "rollout_test verification_test trajectory_optimization_test training_region_test parameters_test policy_test model_io_test value_model_test control_test")
+  "rollout_test verification_test trajectory_optimization_test training_region_test parameters_test policy_test model_io_test value_model_test control_test spline_test")
 set(unit_sources)
 set(group_index 0)
 foreach(group IN LISTS XTFC_UNIT_TEST_GROUPS)

@@ -467,23 +467,20 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
     return false;
   } else {
     const Stopwatch setup;
-    if (initial != nullptr) {
-      if (!initial->is_spline()) {
-        summary->message = "the initial model must have the spline basis";
-        return false;
-      }
+    Eigen::VectorXd box_lower = lower, box_upper = upper;
+    for (int i = 0; i < n; ++i) {
+      box_lower[i] = std::min(box_lower[i], points.col(i).minCoeff());
+      box_upper[i] = std::max(box_upper[i], points.col(i).maxCoeff());
+    }
+    SplineGrid grid;
+    if (!SplineGridFor(box_lower, box_upper, InputScale(lower, upper),
+                       options.model.spline_spacing, &grid, &summary->message)) {
+      return false;
+    }
+    const bool same_grid = initial != nullptr && initial->is_spline() && initial->grid() == grid;
+    if (same_grid) {
       *model = *initial;
     } else {
-      Eigen::VectorXd box_lower = lower, box_upper = upper;
-      for (int i = 0; i < n; ++i) {
-        box_lower[i] = std::min(box_lower[i], points.col(i).minCoeff());
-        box_upper[i] = std::max(box_upper[i], points.col(i).maxCoeff());
-      }
-      SplineGrid grid;
-      if (!SplineGridFor(box_lower, box_upper, InputScale(lower, upper),
-                         options.model.spline_spacing, &grid, &summary->message)) {
-        return false;
-      }
       *model = ValueModel(options.model, grid);
       Eigen::MatrixXd p;
       if (!OriginHessian(problem, summary->lqr, &p, &summary->message)) return false;
@@ -498,6 +495,10 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
     all << points, cells;
     const int count = static_cast<int>(all.rows());
     summary->num_points = count;
+    if (initial != nullptr && !same_grid &&
+        !ProjectValue(*initial, all, options.ceres.num_threads, model, &summary->message)) {
+      return false;
+    }
 
     std::vector<SplinePoint<n, m>> data(count);
     double mean_r = 0;
@@ -545,6 +546,14 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
       }
       ceres_problem.AddResidualBlock(cost, nullptr, blocks);
     }
+    if (options.regularization > 0) {
+      const double scale = std::sqrt(options.regularization);
+      for (int k = 0; k < model->num_hidden(); ++k) {
+        if (ceres_problem.HasParameterBlock(beta + k)) {
+          ceres_problem.AddResidualBlock(new CoefficientPrior(scale), nullptr, beta + k);
+        }
+      }
+    }
     summary->warm_start_seconds = setup.Seconds();
 
     ceres::Solver::Options ceres_options = options.ceres;
@@ -578,6 +587,8 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
 // and Step 1b is skipped (it fits the HJB alone). With lqr (the problem's, SolveLqr(problem)),
 // the LQR is not solved again. summary's step times and costs are this solve's; total_seconds
 // accumulates. On failure returns false with summary->message set; *model is then unspecified.
+// With the spline basis the grid spans [lower, upper] and the points, and initial may be any
+// model: its V, fitted onto that grid unless it is already on it, is the start.
 template <typename Problem>
 bool SolveOnPoints(const Problem& problem, const SolverOptions& given, const PointMatrix& points,
                    const Eigen::VectorXd& lower, const Eigen::VectorXd& upper, ValueModel* model,
@@ -871,8 +882,11 @@ bool Solve(const Problem& problem, const SolverOptions& given, ValueModel* model
       // thinner over it and the domain's accuracy fell.
       const ValueModel previous = *model;
       const SolverSummary previous_summary = *summary;
+      // A spline on the grown box starts from the last V (ProjectValue); the neurons keep their
+      // draw, and start from the LQR warm start again.
+      const ValueModel* start = previous.is_spline() ? &previous : nullptr;
       if (!SolveOnPoints(problem, options, grown, domain_lower, domain_upper, model, summary,
-                         nullptr, nullptr, &lqr)) {
+                         start, nullptr, &lqr)) {
         return false;
       }
       const TrajectoryTube after =

@@ -14,11 +14,15 @@
 #include <cmath>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "Eigen/Core"
 #include "ceres/cost_function.h"
 #include "ceres/dynamic_autodiff_cost_function.h"
+#include "ceres/problem.h"
+#include "ceres/solver.h"
+#include "ceres/sized_cost_function.h"
 #include "xtfc/control.h"
 #include "xtfc/hjb_residual.h"
 #include "xtfc/sampling.h"
@@ -114,6 +118,82 @@ class SplineHjbCostFunction final : public ceres::CostFunction {
  private:
   const SplinePoint<n, m>* point_;
   const ControlLaw<m>* law_;
+};
+
+// phi(x) . c - target at one point: the spline's V fitted to given values (ProjectValue).
+class SplineValueResidual final : public ceres::CostFunction {
+ public:
+  SplineValueResidual(std::vector<double> values, double target)
+      : values_(std::move(values)), target_(target) {
+    set_num_residuals(1);
+    mutable_parameter_block_sizes()->assign(values_.size(), 1);
+  }
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    residuals[0] = -target_;
+    for (size_t k = 0; k < values_.size(); ++k) {
+      residuals[0] += values_[k] * parameters[k][0];
+      if (jacobians != nullptr && jacobians[k] != nullptr) jacobians[k][0] = values_[k];
+    }
+    return true;
+  }
+
+ private:
+  std::vector<double> values_;
+  double target_;
+};
+
+// Sets *model's coefficients (its grid and quadratic part kept) to the least-squares fit of
+// source's V at points: the start of a solve on a grown grid from the last one's V, which is far
+// closer than the LQR value where the limits act. A linear problem: one Gauss-Newton step, by
+// Ceres' sparse normal Cholesky.
+inline bool ProjectValue(const ValueModel& source, const PointMatrix& points, int num_threads,
+                         ValueModel* model, std::string* error) {
+  ceres::Problem problem;
+  double* beta = model->mutable_beta()->data();
+  std::vector<int> indices;
+  std::vector<double> values, gradients;
+  std::vector<double*> blocks;
+  for (int p = 0; p < points.rows(); ++p) {
+    const double* x = points.row(p).data();
+    model->SparseFeatures(x, &indices, &values, &gradients);
+    const Eigen::Map<const Eigen::VectorXd> state(x, points.cols());
+    const double target = source.Value(x) - state.dot(model->quadratic() * state);
+    if (!std::isfinite(target)) {
+      *error = "the initial model's V is not finite at a collocation point";
+      return false;
+    }
+    blocks.clear();
+    for (int index : indices) blocks.push_back(beta + index);
+    problem.AddResidualBlock(new SplineValueResidual(values, target), nullptr, blocks);
+  }
+  ceres::Solver::Options options;
+  options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  options.max_num_iterations = 2;
+  options.num_threads = num_threads;
+  options.logging_type = ceres::SILENT;
+  ceres::Solver::Summary summary;
+  ceres::Solve(options, &problem, &summary);
+  if (!summary.IsSolutionUsable() || !model->beta().allFinite()) {
+    *error = "projecting the initial model onto the spline grid: " + summary.message;
+    return false;
+  }
+  return true;
+}
+
+// sqrt(lambda) c_k: one coefficient's share of the paper's lambda ||beta||^2.
+class CoefficientPrior final : public ceres::SizedCostFunction<1, 1> {
+ public:
+  explicit CoefficientPrior(double scale) : scale_(scale) {}
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    residuals[0] = scale_ * parameters[0][0];
+    if (jacobians != nullptr && jacobians[0] != nullptr) jacobians[0][0] = scale_;
+    return true;
+  }
+
+ private:
+  double scale_;
 };
 
 // The grid over the box [lower, upper] holding the training points, cells of spacing * scale.

@@ -1,0 +1,293 @@
+// The spline basis (spline_grid.h, ValueModelOptions::basis): the grid's splines, the value
+// model's invariants on it, its two Jacobians, its solve against closed forms and the verifier,
+// and its saved models.
+#include "xtfc/spline_grid.h"
+
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <random>
+#include <vector>
+
+#include "ceres/jet.h"
+#include "tests/test_problems.h"
+
+namespace xtfc {
+namespace {
+
+SplineGrid SmallGrid() {
+  return SplineGrid(Eigen::Vector2d(-1.0, -2.0), Eigen::Vector2d(1.5, 2.0), Eigen::Vector2i(5, 7));
+}
+
+// A spline model on SmallGrid with random coefficients and P.
+ValueModel RandomSplineModel(uint64_t seed = 3) {
+  ValueModelOptions options;
+  options.basis = Basis::kSpline;
+  ValueModel model(options, SmallGrid());
+  std::mt19937_64 engine(seed);
+  std::normal_distribution<double> normal;
+  for (int k = 0; k < model.num_hidden(); ++k) (*model.mutable_beta())[k] = normal(engine);
+  Eigen::Matrix2d p;
+  p << 2.0, 0.3, 0.3, 1.0;
+  model.set_quadratic(p);
+  return model;
+}
+
+// The splines sum to one with zero gradient everywhere, also outside the box, where the boundary
+// cell's polynomials go on; and a point touches 4^n of them.
+TEST(SplineGrid, PartitionOfUnity) {
+  const SplineGrid grid = SmallGrid();
+  EXPECT_EQ(grid.num_coefficients(), 8 * 10);
+  for (const Eigen::Vector2d x : {Eigen::Vector2d(0.1, 0.2), Eigen::Vector2d(-1.0, 2.0),
+                                  Eigen::Vector2d(1.49, -1.99), Eigen::Vector2d(2.5, -3.0)}) {
+    double sum = 0, gx = 0, gy = 0;
+    int count = 0;
+    grid.ForEachLocal(x.data(), x.data(), [&](int index, double v, const double* g) {
+      EXPECT_GE(index, 0);
+      EXPECT_LT(index, grid.num_coefficients());
+      sum += v;
+      gx += g[0];
+      gy += g[1];
+      ++count;
+    });
+    EXPECT_EQ(count, 16);
+    EXPECT_NEAR(sum, 1.0, 1e-14) << x.transpose();
+    EXPECT_NEAR(gx, 0.0, 1e-12);
+    EXPECT_NEAR(gy, 0.0, 1e-12);
+  }
+}
+
+// V is twice continuously differentiable across a cell boundary, and its gradient is V's
+// derivative (Jets) and the sum of the sparse features' gradients.
+TEST(SplineModel, SmoothAndConsistent) {
+  const ValueModel model = RandomSplineModel();
+  // x = -0.5 is a breakpoint of the first axis (cell width 0.5).
+  const double eps = 1e-7;
+  const double left[2] = {-0.5 - eps, 0.3}, right[2] = {-0.5 + eps, 0.3};
+  double gl[2], gr[2];
+  model.Gradient(left, gl);
+  model.Gradient(right, gr);
+  EXPECT_NEAR(model.Value(left), model.Value(right), 1e-5);
+  EXPECT_NEAR(gl[0], gr[0], 1e-5);
+  EXPECT_NEAR(gl[1], gr[1], 1e-5);
+  using Jet = ceres::Jet<double, 2>;
+  for (const Eigen::Vector2d x : {Eigen::Vector2d(0.37, -1.1), Eigen::Vector2d(1.9, 2.4)}) {
+    const Jet xj[2] = {Jet(x[0], 0), Jet(x[1], 1)};
+    const Jet v = model.Value(xj);
+    double g[2];
+    model.Gradient(x.data(), g);
+    EXPECT_NEAR(v.a, model.Value(x.data()), 1e-13);
+    EXPECT_NEAR(v.v[0], g[0], 1e-11);
+    EXPECT_NEAR(v.v[1], g[1], 1e-11);
+    std::vector<int> indices;
+    std::vector<double> values, gradients;
+    model.SparseFeatures(x.data(), &indices, &values, &gradients);
+    double sv = x.dot(model.quadratic() * x);
+    Eigen::Vector2d sg = 2 * model.quadratic() * x;
+    for (size_t k = 0; k < indices.size(); ++k) {
+      sv += model.beta()[indices[k]] * values[k];
+      sg += model.beta()[indices[k]] * Eigen::Vector2d(gradients[2 * k], gradients[2 * k + 1]);
+    }
+    EXPECT_NEAR(sv, model.Value(x.data()), 1e-12);
+    EXPECT_NEAR(sg[0], g[0], 1e-11);
+    EXPECT_NEAR(sg[1], g[1], 1e-11);
+    // The dense features are the sparse ones.
+    Eigen::VectorXd phi(model.num_hidden());
+    model.Features(x.data(), phi.data());
+    EXPECT_NEAR(x.dot(model.quadratic() * x) + phi.dot(model.beta()), model.Value(x.data()),
+                1e-12);
+    EXPECT_GE(model.RoundingScale(x.data()), std::abs(model.Value(x.data())));
+  }
+}
+
+// The constrained expression holds for any coefficients: V(0) = 0, grad V(0) = 0 and the
+// Hessian at 0 is 2 P (V - x^T P x is O(|x|^3)).
+TEST(SplineModel, OriginConstraint) {
+  const ValueModel model = RandomSplineModel();
+  const double zero[2] = {0, 0};
+  EXPECT_NEAR(model.Value(zero), 0.0, 1e-14);
+  double g[2];
+  model.Gradient(zero, g);
+  EXPECT_NEAR(g[0], 0.0, 1e-13);
+  EXPECT_NEAR(g[1], 0.0, 1e-13);
+  for (double t : {1e-2, 1e-3}) {
+    const Eigen::Vector2d x(0.6 * t, -0.8 * t);
+    const double cubic = std::abs(model.Value(x.data()) - x.dot(model.quadratic() * x));
+    EXPECT_LE(cubic, 100 * t * t * t) << t;
+  }
+}
+
+// The structured Jacobian (the envelope theorem) is the autodiff one, with the control limit
+// active and not.
+TEST(SplineModel, StructuredJacobianIsAutodiff) {
+  Pendulum problem;
+  problem.control_limits.type = ControlLimitType::kClip;
+  problem.control_limits.lower << -8.0;
+  problem.control_limits.upper << 8.0;
+  ValueModelOptions options;
+  options.basis = Basis::kSpline;
+  ValueModel model(options, SplineGrid(problem.domain.lower, problem.domain.upper,
+                                       Eigen::Vector2i(6, 6)));
+  model.set_quadratic(SolveLqr(problem).p);
+  std::mt19937_64 engine(4);
+  std::normal_distribution<double> normal;
+  for (int k = 0; k < model.num_hidden(); ++k) (*model.mutable_beta())[k] = 3 * normal(engine);
+  const ControlLaw<1> law = MakeControlLaw(problem);
+  int saturated = 0;
+  for (const Eigen::Vector2d x :
+       {Eigen::Vector2d(0.05, -0.1), Eigen::Vector2d(1.4, 1.9), Eigen::Vector2d(-1.2, 0.4)}) {
+    internal::SplinePoint<2, 1> point;
+    problem.Drift(x.data(), point.drift);
+    problem.InputMatrix(x.data(), point.input);
+    point.state_cost = problem.StateCost(x.data());
+    point.weight = 0.7;
+    model.QuadraticGradient(x.data(), point.quadratic_gradient);
+    std::vector<double> values;
+    model.SparseFeatures(x.data(), &point.indices, &values, &point.gradients);
+    const int count = static_cast<int>(point.indices.size());
+    std::vector<double> coefficients(count);
+    std::vector<const double*> blocks(count);
+    for (int k = 0; k < count; ++k) {
+      coefficients[k] = model.beta()[point.indices[k]];
+      blocks[k] = &coefficients[k];
+    }
+    internal::SplineHjbCostFunction<2, 1> structured(&point, &law);
+    ceres::DynamicAutoDiffCostFunction<internal::SplineHjbFunctor<2, 1>, kAutoDiffStride> autodiff(
+        new internal::SplineHjbFunctor<2, 1>(&point, &law));
+    for (int k = 0; k < count; ++k) autodiff.AddParameterBlock(1);
+    autodiff.SetNumResiduals(1);
+    std::vector<double> ja(count), jb(count);
+    std::vector<double*> pa(count), pb(count);
+    for (int k = 0; k < count; ++k) {
+      pa[k] = &ja[k];
+      pb[k] = &jb[k];
+    }
+    double ra, rb;
+    ASSERT_TRUE(structured.Evaluate(blocks.data(), &ra, pa.data()));
+    ASSERT_TRUE(autodiff.Evaluate(blocks.data(), &rb, pb.data()));
+    EXPECT_NEAR(ra, rb, 1e-12 * (1 + std::abs(ra)));
+    for (int k = 0; k < count; ++k) EXPECT_NEAR(ja[k], jb[k], 1e-10 * (1 + std::abs(ja[k])));
+    // Whether this point's control is on its bound.
+    double vx[2], u[1];
+    model.Gradient(x.data(), vx);
+    double p = point.input[0] * vx[0] + point.input[1] * vx[1];
+    law.Minimize(&p, u);
+    saturated += std::abs(u[0]) == 8.0;
+  }
+  EXPECT_GE(saturated, 1);
+  EXPECT_LT(saturated, 3);
+}
+
+// With no limit the double integrator's V* is the LQR value, which beta = 0 holds: the solve
+// stops at once, exact on held-out points.
+TEST(SplineSolve, ExactAtTheLqrValue) {
+  const DoubleIntegrator problem;
+  SolverOptions options;
+  options.model.basis = Basis::kSpline;
+  options.model.spline_spacing = 0.2;
+  options.region.type = TrainingRegion::kDomain;
+  ValueModel model;
+  SolverSummary summary;
+  ASSERT_TRUE(Solve(problem, options, &model, &summary)) << summary.message;
+  EXPECT_TRUE(model.is_spline());
+  const PointMatrix points =
+      ValidationPoints(problem.domain.lower, problem.domain.upper, 9);
+  double worst = 0;
+  for (int i = 0; i < points.rows(); ++i) {
+    double v;
+    ASSERT_TRUE(problem.ExactValue(points.row(i).data(), &v));
+    worst = std::max(worst, std::abs(model.Value(points.row(i).data()) - v));
+  }
+  EXPECT_LE(worst, 1e-12);
+}
+
+// Under a limit V* has no closed form: the spline's V and closed loop against the trajectory
+// optimiser, from starts over the whole domain, corners included.
+TEST(SplineSolve, LimitedProblemMatchesTheVerifier) {
+  Nonlinear problem;
+  problem.control_limits.type = ControlLimitType::kClip;
+  problem.control_limits.lower << -0.5;
+  problem.control_limits.upper << 0.5;
+  SolverOptions options;
+  options.model.basis = Basis::kSpline;
+  options.model.spline_spacing = 0.05;
+  options.ceres.num_threads = 2;
+  ValueModel model;
+  SolverSummary summary;
+  ASSERT_TRUE(Solve(problem, options, &model, &summary)) << summary.message;
+  EXPECT_TRUE(summary.refined);
+  const PointMatrix starts = SpreadPoints(problem.domain.lower, problem.domain.upper, 12, 5);
+  const VerificationReport report = Verify(problem, model, starts, VerificationOptions());
+  const VerificationSummary& s = report.summary;
+  ASSERT_EQ(s.verified, 12);
+  EXPECT_LE(s.median_value_error, 1e-5);
+  EXPECT_LE(s.max_value_error, 1e-4);
+  EXPECT_LE(s.max_learned_gap, 1e-4);
+  EXPECT_EQ(s.learned_worse_than_lqr, 0);
+}
+
+// Bad spline settings are refused before any work.
+TEST(SplineSolve, RejectsBadOptions) {
+  std::string error;
+  SolverOptions options;
+  options.model.basis = Basis::kSpline;
+  options.model.origin_constraint = OriginConstraint::kValue;
+  EXPECT_FALSE(options.IsValid(&error));
+  EXPECT_NE(error.find("value_gradient_hessian"), std::string::npos) << error;
+  options = SolverOptions();
+  options.model.basis = Basis::kSpline;
+  options.spline_points_per_cell = 0;
+  EXPECT_FALSE(options.IsValid(&error));
+  options = SolverOptions();
+  options.model.basis = Basis::kSpline;
+  options.model.spline_spacing = 1e-6;
+  options.region.type = TrainingRegion::kDomain;
+  ValueModel model;
+  SolverSummary summary;
+  EXPECT_FALSE(Solve(DoubleIntegrator(), options, &model, &summary));
+  EXPECT_NE(summary.message.find("spline_spacing"), std::string::npos) << summary.message;
+  options.model.spline_spacing = 0;
+  EXPECT_FALSE(Solve(Chain<5>(), options, &model, &summary));
+  EXPECT_NE(summary.message.find("at most 4 states"), std::string::npos) << summary.message;
+}
+
+// A saved spline model loads to the same V bit for bit; a grid that does not match its
+// coefficients is refused; the C export says it has no spline path.
+TEST(SplineModel, SavedAndLoaded) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / ("xtfc_spline_" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  SavedModel saved;
+  saved.problem = "double_integrator";
+  saved.domain_lower = Eigen::Vector2d(-1.0, -2.0);
+  saved.domain_upper = Eigen::Vector2d(1.5, 2.0);
+  saved.num_controls = 1;
+  saved.model = RandomSplineModel();
+  std::string error;
+  const std::string path = (dir / "m.json").string();
+  ASSERT_TRUE(SaveModel(path, saved, &error)) << error;
+  SavedModel loaded;
+  ASSERT_TRUE(LoadModel(path, &loaded, &error)) << error;
+  ASSERT_TRUE(loaded.model.is_spline());
+  EXPECT_TRUE(loaded.model.grid() == saved.model.grid());
+  for (const Eigen::Vector2d x : {Eigen::Vector2d(0.3, -0.8), Eigen::Vector2d(1.7, 2.2)}) {
+    EXPECT_EQ(loaded.model.Value(x.data()), saved.model.Value(x.data()));
+  }
+  std::string text = ModelText(saved);
+  const std::string cells = "\"cells\": [\n   5,";
+  ASSERT_NE(text.find(cells), std::string::npos) << text.substr(0, 400);
+  text.replace(text.find(cells), cells.size(), "\"cells\": [\n   6,");
+  std::ofstream((dir / "bad.json").string()) << text;
+  EXPECT_FALSE(LoadModel((dir / "bad.json").string(), &loaded, &error));
+  EXPECT_NE(error.find("num_hidden"), std::string::npos) << error;
+  fs::remove_all(dir);
+
+  CExport code;
+  EXPECT_FALSE(ExportC(DoubleIntegrator(), saved.model, saved.domain_lower, saved.domain_upper,
+                       CExportOptions(), &code, &error));
+  EXPECT_NE(error.find("spline"), std::string::npos) << error;
+}
+
+}  // namespace
+}  // namespace xtfc
