@@ -31,11 +31,16 @@ struct Nonlinear {
   // The solver settings xtfc_nonlinear starts from (flag, value); the command line overrides
   // them.
   std::vector<std::pair<std::string, std::string>> DriverDefaults() const {
+    const bool limited = control_limits.type != ControlLimitType::kNone;
     return {
-        // Under a limit V is not quadratic, and features twice as steep as the two-state
-        // default fit it closer to the verifier's optimum (README, "Accuracy where no closed
-        // form exists"). Without one V* is the LQR value, which the Hessian constraint holds
-        // with beta = 0 at any scale.
+        // Under a limit the spline basis fits V to 1e-8 of the verifier's optimum in seconds
+        // (README, "The spline basis"); without one V* is the LQR value, which either basis holds
+        // with beta = 0.
+        {"basis", limited ? "spline" : "neurons"},
+        // For --basis=neurons: under a limit V is not quadratic, and features twice as steep as
+        // the two-state default fit it closer to the verifier's optimum (README, "Accuracy where
+        // no closed form exists"). Without one V* is the LQR value, which the Hessian
+        // constraint holds with beta = 0 at any scale.
         {"weight_scale", "1"},
     };
   }

@@ -786,7 +786,14 @@ std::string SummaryJson(const RunRecord& r) {
       {"whitening_floor", NumberOrNull(s.whitened, s.whitening_floor)},
       {"num_points", s.num_points},
       {"num_hidden", s.num_hidden},
-      {"weight_scale", r.options.model.weight_scale}};
+      {"weight_scale", r.options.model.weight_scale},
+      {"basis", r.model.is_spline() ? "spline" : "neurons"}};
+  if (r.model.is_spline()) {
+    const Eigen::VectorXi& cells = r.model.grid().cells();
+    j["solver"]["spline_cells"] = std::vector<int>(cells.data(), cells.data() + cells.size());
+    j["solver"]["spline_spacing"] = r.options.model.spline_spacing;
+    j["solver"]["spline_points_per_cell"] = r.options.spline_points_per_cell;
+  }
   j["validation"] = {
       {"points", v.points},
       {"max_abs_residual", v.max_abs_residual},

@@ -1247,7 +1247,8 @@ TEST_F(DriverTest, HonestVerdicts) {
 TEST_F(DriverTest, PendulumClippedRegionRejected) {
   // The fit the rule was measured on: unbounded weights, no rollout fit, the earlier size and
   // scale.
-  const Result r = Run(XTFC_PENDULUM, "--control_limit=clip --regularization=0 --rollout_starts=0 "
+  const Result r = Run(XTFC_PENDULUM, "--control_limit=clip --basis=neurons --regularization=0 "
+                                      "--rollout_starts=0 "
                                       "--num_hidden=200 --num_points=2000 --weight_scale=1 "
                                       "--mc_trajectories=0 --output_dir=" + dir_.string());
   EXPECT_EQ(r.code, 5) << r.err;  // its closed loop from --x0 is poor, region or not
@@ -1259,20 +1260,25 @@ TEST_F(DriverTest, PendulumClippedRegionRejected) {
 }
 
 // A driver's defaults live with its problem (Pendulum::DriverDefaults) and may follow its
-// parameters: lambda and the rollout weight follow the limit, unless the command line gives them.
-// The saved model records the problem typed, through its declaration.
+// parameters: lambda, the rollout weight and the basis follow the limit, unless the command line
+// gives them. The saved model records the problem typed, through its declaration.
 TEST_F(DriverTest, DriverDefaultsFollowTheProblem) {
   const std::string small = " --num_hidden=20 --num_points=200 --rollout_starts=0 "
-                            "--training_region=domain --mc_trajectories=0 --max_num_iterations=2";
+                            "--training_region=domain --mc_trajectories=0 --max_num_iterations=2 "
+                            "--spline_spacing=0.2";
   const struct {
     std::string args;
     double lambda;
     double weight_scale;
     double rollout_weight;
-  } cases[] = {{"--control_limit=clip", 1e-24, 2.0, 1000.0},
-               {"", 1e-28, 2.0, 100.0},
-               {"--control_limit=clip --regularization=0 --weight_scale=0.5 --rollout_weight=10",
-                0.0, 0.5, 10.0}};
+    const char* limit;
+    const char* basis;
+  } cases[] = {{"--control_limit=clip", 1e-24, 2.0, 1000.0, "clip", "spline"},
+               {"", 1e-28, 2.0, 100.0, "tanh", "spline"},
+               {"--control_limit=none", 1e-28, 2.0, 100.0, "none", "neurons"},
+               {"--control_limit=clip --regularization=0 --weight_scale=0.5 --rollout_weight=10 "
+                "--basis=neurons",
+                0.0, 0.5, 10.0, "clip", "neurons"}};
   int i = 0;
   for (const auto& c : cases) {
     const fs::path out = dir_ / std::to_string(i++);
@@ -1285,11 +1291,15 @@ TEST_F(DriverTest, DriverDefaultsFollowTheProblem) {
     EXPECT_EQ(j["settings"]["weight_scale"].get<double>(), c.weight_scale) << c.args;
     EXPECT_EQ(j["settings"]["rollout_weight"].get<double>(), c.rollout_weight) << c.args;
     EXPECT_EQ(j["settings"]["num_hidden"], 20);
+    // A limit makes the spline the basis, and the Ceres flags left unset take its defaults.
+    const bool spline = std::string(c.basis) == "spline";
+    EXPECT_EQ(j["solver"]["basis"], c.basis) << c.args;
+    EXPECT_EQ(j["solver"]["trust_region_strategy"], spline ? "dogleg" : "levenberg_marquardt");
     const nlohmann::json saved = nlohmann::json::parse(Slurp(out / "m.json"));
     EXPECT_EQ(saved["problem_parameters"]["mass"], "1");
     EXPECT_EQ(saved["problem_parameters"]["q_diag"], "1,1");
-    EXPECT_EQ(saved["problem_parameters"]["control_limit"], c.args.empty() ? "tanh" : "clip");
-    EXPECT_EQ(saved["problem_parameters"]["u_max"], "8");
+    EXPECT_EQ(saved["problem_parameters"]["control_limit"], c.limit);
+    EXPECT_EQ(saved["problem_parameters"]["u_max"], std::string(c.limit) == "none" ? "" : "8");
   }
   // Only the problem's own parameters are this driver's flags.
   const Result pendulum = Run(XTFC_PENDULUM, "--helpfull");
@@ -1350,11 +1360,11 @@ TEST_F(DriverTest, LargestSeed) {
 
 // A fit whose weights cancel is said to carry rounding; bounded weights are not.
 TEST_F(DriverTest, RoundingWarning) {
-  Result r = Run(XTFC_NONLINEAR, "--u_max=0.5 --rollout_starts=0 --mc_trajectories=0 "
-                                 "--output_dir=" + (dir_ / "a").string());
+  Result r = Run(XTFC_NONLINEAR, "--u_max=0.5 --basis=neurons --rollout_starts=0 "
+                                 "--mc_trajectories=0 --output_dir=" + (dir_ / "a").string());
   EXPECT_NE(r.err.find("warning: V carries rounding near"), std::string::npos) << r.err;
   EXPECT_GT(Summary(dir_ / "a")["validation"]["max_value_rounding"].get<double>(), 1e-6);
-  r = Run(XTFC_NONLINEAR, "--u_max=0.5 --rollout_starts=0 --mc_trajectories=0 "
+  r = Run(XTFC_NONLINEAR, "--u_max=0.5 --basis=neurons --rollout_starts=0 --mc_trajectories=0 "
                           "--regularization=1e-24");
   EXPECT_EQ(r.err.find("warning: V carries rounding"), std::string::npos) << r.err;
   r = Run(XTFC_NONLINEAR, "--mc_trajectories=0");
