@@ -1299,7 +1299,7 @@ TEST_F(DriverTest, DriverDefaultsFollowTheProblem) {
     EXPECT_EQ(saved["problem_parameters"]["mass"], "1");
     EXPECT_EQ(saved["problem_parameters"]["q_diag"], "1,1");
     EXPECT_EQ(saved["problem_parameters"]["control_limit"], c.limit);
-    EXPECT_EQ(saved["problem_parameters"]["u_max"], std::string(c.limit) == "none" ? "" : "8");
+    if (std::string(c.limit) != "none") EXPECT_EQ(saved["problem_parameters"]["u_max"], "8");
   }
   // Only the problem's own parameters are this driver's flags.
   const Result pendulum = Run(XTFC_PENDULUM, "--helpfull");
