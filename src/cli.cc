@@ -1695,15 +1695,16 @@ bool OptionsFromFlags(int num_states, SolverOptions* options, std::string* error
   c.minimizer_progress_to_stdout = FLAGS_progress || VLOG_IS_ON(1);
   if (c.minimizer_progress_to_stdout) c.logging_type = ceres::PER_MINIMIZER_ITERATION;
   if (model.basis == Basis::kSpline) {
-    // The spline's defaults for the Ceres flags left unset; a flag given is kept, even at the
-    // neurons' default value.
-    ceres::Solver::Options spline = c;
-    internal::UseSplineCeresDefaults(&spline);
+    // The spline's defaults for the Ceres flags left unset (a driver's own defaults are the
+    // neurons'); a flag given is kept, even at the neurons' default value.
+    const ceres::Solver::Options spline = internal::SplineCeresOptions();
     auto unset = [](const char* flag) {
       return gflags::GetCommandLineFlagInfoOrDie(flag).is_default;
     };
     if (unset("linear_solver")) c.linear_solver_type = spline.linear_solver_type;
-    if (unset("trust_region_strategy")) {
+    // Dogleg needs a factorisation: with --linear_solver=cgnr LM stays.
+    if (unset("trust_region_strategy") && c.linear_solver_type != ceres::CGNR &&
+        c.linear_solver_type != ceres::ITERATIVE_SCHUR) {
       c.trust_region_strategy_type = spline.trust_region_strategy_type;
     }
     if (unset("initial_trust_region_radius")) {

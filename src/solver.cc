@@ -278,21 +278,41 @@ bool RegularizedLeastSquares(Eigen::MatrixXd* stacked, const Eigen::VectorXd& b,
   return true;
 }
 
+ceres::Solver::Options SplineCeresOptions() {
+  ceres::Solver::Options ceres = SolverOptions().ceres;
+  ceres.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  ceres.trust_region_strategy_type = ceres::DOGLEG;
+  ceres.initial_trust_region_radius = 1e10;
+  ceres.min_lm_diagonal = 1e-6;
+  ceres.max_lm_diagonal = 1e32;
+  ceres.max_num_iterations = 100;
+  return ceres;
+}
+
 void UseSplineCeresDefaults(ceres::Solver::Options* ceres) {
-  const SolverOptions neurons;
-  const ceres::Solver::Options& d = neurons.ceres;
-  if (ceres->linear_solver_type == d.linear_solver_type) {
-    ceres->linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  const ceres::Solver::Options neurons = SolverOptions().ceres;
+  const ceres::Solver::Options spline = SplineCeresOptions();
+  if (ceres->linear_solver_type == neurons.linear_solver_type) {
+    ceres->linear_solver_type = spline.linear_solver_type;
   }
-  if (ceres->trust_region_strategy_type == d.trust_region_strategy_type) {
-    ceres->trust_region_strategy_type = ceres::DOGLEG;
+  // Dogleg needs a factorisation; with an iterative solver asked for, LM stays.
+  const bool iterative = ceres->linear_solver_type == ceres::CGNR ||
+                         ceres->linear_solver_type == ceres::ITERATIVE_SCHUR;
+  if (ceres->trust_region_strategy_type == neurons.trust_region_strategy_type && !iterative) {
+    ceres->trust_region_strategy_type = spline.trust_region_strategy_type;
   }
-  if (ceres->initial_trust_region_radius == d.initial_trust_region_radius) {
-    ceres->initial_trust_region_radius = 1e10;
+  if (ceres->initial_trust_region_radius == neurons.initial_trust_region_radius) {
+    ceres->initial_trust_region_radius = spline.initial_trust_region_radius;
   }
-  if (ceres->min_lm_diagonal == d.min_lm_diagonal) ceres->min_lm_diagonal = 1e-6;
-  if (ceres->max_lm_diagonal == d.max_lm_diagonal) ceres->max_lm_diagonal = 1e32;
-  if (ceres->max_num_iterations == d.max_num_iterations) ceres->max_num_iterations = 100;
+  if (ceres->min_lm_diagonal == neurons.min_lm_diagonal) {
+    ceres->min_lm_diagonal = spline.min_lm_diagonal;
+  }
+  if (ceres->max_lm_diagonal == neurons.max_lm_diagonal) {
+    ceres->max_lm_diagonal = spline.max_lm_diagonal;
+  }
+  if (ceres->max_num_iterations == neurons.max_num_iterations) {
+    ceres->max_num_iterations = spline.max_num_iterations;
+  }
 }
 
 bool RecordRefinement(const ValueModel& model, SolverSummary* summary) {

@@ -1259,6 +1259,33 @@ TEST_F(DriverTest, PendulumClippedRegionRejected) {
   EXPECT_EQ(region["upper"][1], 2.0);
 }
 
+// With --basis=spline the Ceres flags left unset take the spline's defaults, over a driver's own
+// (detumbling's cgnr is the neurons'); a flag given is kept, and an iterative solver keeps LM.
+TEST_F(DriverTest, SplineTakesItsCeresDefaults) {
+  const std::string small = " --basis=spline --spline_spacing=0.5 --max_num_iterations=2 "
+                            "--training_region=domain --mc_trajectories=0 --rollout_starts=0";
+  const struct {
+    std::string args;
+    const char* linear_solver;
+    const char* strategy;
+  } cases[] = {{"", "sparse_normal_cholesky", "dogleg"},
+               {"--linear_solver=cgnr", "cgnr", "levenberg_marquardt"},
+               {"--trust_region_strategy=levenberg_marquardt", "sparse_normal_cholesky",
+                "levenberg_marquardt"}};
+  int i = 0;
+  for (const auto& c : cases) {
+    const fs::path out = dir_ / std::to_string(i++);
+    const Result r = Run(XTFC_DETUMBLING, c.args + small + " --output_dir=" + out.string());
+    ASSERT_TRUE(fs::exists(out / "summary.json")) << c.args << ": " << r.err;
+    const nlohmann::json j = Summary(out)["solver"];
+    EXPECT_EQ(j["basis"], "spline") << c.args;
+    EXPECT_EQ(j["linear_solver"], c.linear_solver) << c.args;
+    EXPECT_EQ(j["trust_region_strategy"], c.strategy) << c.args;
+    EXPECT_EQ(j["spline_cells"], nlohmann::json::array({4, 4, 4})) << c.args;
+    EXPECT_EQ(j["num_hidden"], 7 * 7 * 7) << c.args;
+  }
+}
+
 // A driver's defaults live with its problem (Pendulum::DriverDefaults) and may follow its
 // parameters: lambda, the rollout weight and the basis follow the limit, unless the command line
 // gives them. The saved model records the problem typed, through its declaration.

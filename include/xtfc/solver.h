@@ -253,8 +253,11 @@ namespace internal {
 // Ceres' verdict on a refinement into summary's outcome, iterations and cost; false (with the
 // message) when it left nothing usable.
 bool RecordRefinement(const ValueModel& model, SolverSummary* summary);
+// The neurons' Ceres defaults with the spline's six settings (SolverOptions::
+// spline_ceres_defaults).
+ceres::Solver::Options SplineCeresOptions();
 // SolverOptions::spline_ceres_defaults: each of ceres' settings that holds the neurons' default
-// replaced by the spline's.
+// replaced by the spline's (dogleg only with a direct linear solver).
 void UseSplineCeresDefaults(ceres::Solver::Options* ceres);
 
 }  // namespace internal

@@ -4,6 +4,7 @@
 //   problem.h      what a problem struct provides; validation; linearisation at the origin
 //   control.h      u*(Vx) with and without box limits, the control cost g(u)
 //   value_model.h  V(x) = [x^T P x +] eta(x) - eta(0) [- grad eta(0) . x ...], the ELM
+//   spline_grid.h  the spline basis' tensor grid of cubic B-splines (--basis=spline)
 //   sampling.h     collocation and validation points
 //   hjb_residual.h the per-point Ceres residual blocks (autodiff and structured)
 //   whitening.h    the same blocks on whitened coordinates beta = S^-1 R^-1 gamma
@@ -40,6 +41,7 @@
 #include "xtfc/sampling.h"
 #include "xtfc/simulation.h"
 #include "xtfc/solver.h"
+#include "xtfc/spline_grid.h"
 #include "xtfc/training_region.h"
 #include "xtfc/trajectory_optimization.h"
 #include "xtfc/validation.h"
