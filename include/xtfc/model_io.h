@@ -5,7 +5,9 @@
 // "training_settings": {...}, "num_states", "num_controls", "domain": {"lower", "upper"},
 // "training_box": {"lower", "upper"}, "activation", "slope", "origin_constraint", "weight_scale",
 // "bias_scale", "seed", "weights" (N rows of n), "biases" (N), "beta" (N), "quadratic" (n rows
-// of n)}. Numbers are written with 17 significant
+// of n), "basis" ("neurons" or "spline"; files without it are the neurons')}; a spline model
+// also has "spline_grid": {"lower", "upper", "cells"} and "spline_spacing", no weights or biases,
+// and its N is the grid's coefficients, prod(cells + 3). Numbers are written with 17 significant
 // digits, so a loaded model reproduces the saved one's V and u bit for bit. The parameters and
 // settings are string maps (flag name -> value): how the problem was built and trained.
 //

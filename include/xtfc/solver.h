@@ -736,6 +736,20 @@ bool CheckSolvable(const Problem& problem, const SolverOptions& given, std::stri
   const SolverOptions options = given.ForDimension(n);
   if (!options.IsValid(error)) return false;
   if (!ValidateProblem(problem, error)) return false;
+  if (options.model.basis == Basis::kSpline) {
+    if (n > kMaxSplineStates) {
+      *error = "basis: spline takes at most " + std::to_string(kMaxSplineStates) +
+               " states; this problem has " + std::to_string(n);
+      return false;
+    }
+    // The grid over the domain alone; a grown training region can only add to it.
+    SplineGrid grid;
+    if (!internal::SplineGridFor(problem.domain.lower, problem.domain.upper,
+                                 internal::InputScale(problem.domain.lower, problem.domain.upper),
+                                 options.model.spline_spacing, &grid, error)) {
+      return false;
+    }
+  }
   const bool lqr_start = options.warm_start == WarmStart::kLqr;
   const bool hessian = options.model.origin_constraint == OriginConstraint::kValueGradientHessian;
   if (lqr_start || hessian) {
