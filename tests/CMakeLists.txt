@@ -21,7 +21,7 @@ endforeach()
 add_executable(unit_tests ${unit_sources})
 set_target_properties(unit_tests PROPERTIES UNITY_BUILD ON UNITY_BUILD_MODE GROUP)
 target_link_libraries(unit_tests PRIVATE xtfc::xtfc xtfc::cli GTest::gtest GTest::gtest_main
-  ${CMAKE_DL_LIBS})
+  nlohmann_json::nlohmann_json ${CMAKE_DL_LIBS})
 target_include_directories(unit_tests PRIVATE ${PROJECT_SOURCE_DIR})
 # The exported C is compiled by the C compiler a user would use.
 find_program(XTFC_C_COMPILER NAMES cc gcc REQUIRED)

@@ -7,10 +7,13 @@
 
 #include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <functional>
 #include <random>
 #include <vector>
 
 #include "ceres/jet.h"
+#include "nlohmann/json.hpp"
 #include "tests/test_problems.h"
 
 namespace xtfc {
@@ -274,13 +277,34 @@ TEST(SplineModel, SavedAndLoaded) {
   for (const Eigen::Vector2d x : {Eigen::Vector2d(0.3, -0.8), Eigen::Vector2d(1.7, 2.2)}) {
     EXPECT_EQ(loaded.model.Value(x.data()), saved.model.Value(x.data()));
   }
-  std::string text = ModelText(saved);
-  const std::string cells = "\"cells\": [\n   5,";
-  ASSERT_NE(text.find(cells), std::string::npos) << text.substr(0, 400);
-  text.replace(text.find(cells), cells.size(), "\"cells\": [\n   6,");
-  std::ofstream((dir / "bad.json").string()) << text;
-  EXPECT_FALSE(LoadModel((dir / "bad.json").string(), &loaded, &error));
-  EXPECT_NE(error.find("num_hidden"), std::string::npos) << error;
+  // Edited files: each refused with a reason, none crashes or allocates what it asks for.
+  const nlohmann::json good = nlohmann::json::parse(ModelText(saved));
+  const struct {
+    std::function<void(nlohmann::json*)> edit;
+    const char* expect;
+  } mutants[] = {
+      {[](nlohmann::json* j) { (*j)["spline_grid"]["cells"][0] = 6; }, "num_hidden"},
+      {[](nlohmann::json* j) { (*j)["spline_grid"]["cells"][0] = -5; }, "positive integers"},
+      {[](nlohmann::json* j) { (*j)["spline_grid"]["cells"][0] = 2.5; }, "positive integers"},
+      {[](nlohmann::json* j) { (*j)["spline_grid"]["cells"] = {100000, 100000}; },
+       "more than 2000000 coefficients"},
+      {[](nlohmann::json* j) { (*j)["spline_grid"]["lower"][1] = 3.0; }, "is not below"},
+      {[](nlohmann::json* j) { (*j)["spline_grid"]["upper"] = {1.0}; }, "spline_grid.upper"},
+      {[](nlohmann::json* j) { j->erase("spline_grid"); }, "'spline_grid' must have"},
+      {[](nlohmann::json* j) { (*j)["basis"] = "wavelets"; }, "'basis' must be"},
+      {[](nlohmann::json* j) { (*j)["origin_constraint"] = "value"; },
+       "spline needs origin_constraint value_gradient_hessian"},
+      {[](nlohmann::json* j) { (*j)["beta"].erase(0); }, "'beta'"},
+  };
+  int i = 0;
+  for (const auto& m : mutants) {
+    nlohmann::json j = good;
+    m.edit(&j);
+    const std::string path_i = (dir / ("bad" + std::to_string(i++) + ".json")).string();
+    std::ofstream(path_i) << j.dump(1);
+    EXPECT_FALSE(LoadModel(path_i, &loaded, &error)) << m.expect;
+    EXPECT_NE(error.find(m.expect), std::string::npos) << error;
+  }
   fs::remove_all(dir);
 
   CExport code;

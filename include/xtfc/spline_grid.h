@@ -99,12 +99,8 @@ class SplineGrid {
     T gradient[kMaxSplineStates];
     const int combos = 1 << (2 * n);
     for (int combo = 0; combo < combos; ++combo) {
-      int index = 0;
       int k[kMaxSplineStates];
-      for (int i = 0; i < n; ++i) {
-        k[i] = (combo >> (2 * (n - 1 - i))) & 3;
-        index += (first[i] + k[i]) * stride_[i];
-      }
+      const int index = LocalIndex(combo, first, k);
       T value = b[0][k[0]];
       for (int i = 1; i < n; ++i) value *= b[i][k[i]];
       for (int a = 0; a < n; ++a) {
@@ -126,6 +122,18 @@ class SplineGrid {
   }
 
  private:
+  // The combo-th of the 4^n splines around the cells first[i]: its offsets k[i] in 0..3 (two
+  // bits per axis, the last axis lowest) and its coefficient's number.
+  int LocalIndex(int combo, const int* first, int* k) const {
+    const int n = num_states();
+    int index = 0;
+    for (int i = 0; i < n; ++i) {
+      k[i] = (combo >> (2 * (n - 1 - i))) & 3;
+      index += (first[i] + k[i]) * stride_[i];
+    }
+    return index;
+  }
+
   Eigen::VectorXd lower_;
   Eigen::VectorXd upper_;
   Eigen::VectorXi cells_;
@@ -144,12 +152,8 @@ void SplineGrid::ForEachLocalWithHessian(const double* x, F&& f) const {
   double hessian[kMaxSplineStates * kMaxSplineStates];
   const int combos = 1 << (2 * n);
   for (int combo = 0; combo < combos; ++combo) {
-    int index = 0;
     int k[kMaxSplineStates];
-    for (int i = 0; i < n; ++i) {
-      k[i] = (combo >> (2 * (n - 1 - i))) & 3;
-      index += (first[i] + k[i]) * stride_[i];
-    }
+    const int index = LocalIndex(combo, first, k);
     // Derivative orders along each axis: the product's factor from axis i is b[i][order_i].
     auto product = [&](int a, int c) {
       double p = 1;
