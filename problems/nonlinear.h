@@ -33,9 +33,9 @@ struct Nonlinear {
   std::vector<std::pair<std::string, std::string>> DriverDefaults() const {
     const bool limited = control_limits.type != ControlLimitType::kNone;
     return {
-        // Under a limit the spline basis fits V to 1e-8 of the verifier's optimum in seconds
-        // (README, "The spline basis"); without one V* is the LQR value, which either basis holds
-        // with beta = 0.
+        // Under a limit V is only once differentiable where the bound switches, which the spline
+        // basis resolves and smooth features do not (README, "The spline basis"); without one V*
+        // is the LQR value, which either basis holds with beta = 0.
         {"basis", limited ? "spline" : "neurons"},
         // For --basis=neurons: under a limit V is not quadratic, and features twice as steep as
         // the two-state default fit it closer to the verifier's optimum (README, "Accuracy where

@@ -59,10 +59,10 @@ struct Pendulum {
     const bool clip = control_limits.type == ControlLimitType::kClip;
     const bool limited = control_limits.type != ControlLimitType::kNone;
     return {
-        // Under either limit the spline basis' V is 100x closer to the verifier's optimum than
-        // the neurons', and its closed loop never worse than the limited LQR's, in 1600 starts;
-        // without one V is smooth and the neurons fit it closer (README, "The spline basis").
-        // The neurons' settings below stand for --basis=neurons.
+        // Under either limit V has a kink or a steep bend where the bound switches, which the
+        // spline basis resolves and smooth features do not; without one V is smooth and the
+        // neurons fit it closer (README, "The spline basis"). The neurons' settings below stand
+        // for --basis=neurons.
         {"basis", limited ? "spline" : "neurons"},
         // The paper's figure: the value contour with Monte Carlo phase trajectories.
         {"mc_trajectories", "200"},

@@ -205,7 +205,7 @@ bool LoadModel(const std::string& path, SavedModel* saved, std::string* error) {
   options.weight_scale = j["weight_scale"].get<double>();
   options.bias_scale = j["bias_scale"].get<double>();
   if (j.contains("seed") && j["seed"].is_number_unsigned()) options.seed = j["seed"].get<uint64_t>();
-  // Files without a basis are the neurons' (written before the spline existed).
+  // A file without a basis is a neuron model: that is what every such file holds.
   if (j.contains("basis") &&
       (!j["basis"].is_string() || !StringToBasis(j["basis"].get<std::string>(), &options.basis))) {
     return fail("'basis' must be \"neurons\" or \"spline\"");

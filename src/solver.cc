@@ -1,8 +1,11 @@
 #include "xtfc/solver.h"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <iomanip>
 #include <sstream>
 #include <vector>
 
@@ -313,6 +316,35 @@ void UseSplineCeresDefaults(ceres::Solver::Options* ceres) {
   if (ceres->max_num_iterations == neurons.max_num_iterations) {
     ceres->max_num_iterations = spline.max_num_iterations;
   }
+}
+
+bool CheckSplineSize(const SplineGrid& grid, int points_per_cell, double other_points,
+                     std::string* error) {
+  const int n = grid.num_states();
+  double cells = 1;
+  for (int i = 0; i < n; ++i) cells *= grid.cells()[i];
+  const double points = cells * points_per_cell + other_points;
+  // A point's coefficients (its cell's and the origin's); Ceres' sparse normal equations hold a
+  // product term for each pair of them while it builds J^T J's structure, and the points' own
+  // data hold each one's gradient and index.
+  const double entries = 2.0 * std::pow(4.0, n);
+  const double bytes = points * (16.0 * entries * entries + entries * (8.0 * n + 40.0)) +
+                       200.0 * grid.num_coefficients();
+  const double memory = static_cast<double>(sysconf(_SC_PHYS_PAGES)) * sysconf(_SC_PAGE_SIZE);
+  std::ostringstream out;
+  out << std::setprecision(3);
+  if (!(points <= 1e9)) {
+    out << "spline_points_per_cell: " << points << " collocation points over " << cells
+        << " cells (at most 1e9)";
+  } else if (memory > 0 && bytes > 0.8 * memory) {
+    out << "spline_points_per_cell: " << points << " collocation points over " << cells
+        << " cells need about " << bytes / 1e9 << " GB, more than this machine's "
+        << memory / 1e9 << " GB; raise --spline_spacing or lower the points per cell";
+  } else {
+    return true;
+  }
+  *error = out.str();
+  return false;
 }
 
 bool RecordRefinement(const ValueModel& model, SolverSummary* summary) {

@@ -66,6 +66,7 @@ ValueModelOptions ValueModelOptions::ForDimension(int num_states) const {
 
 ValueModel::ValueModel(const ValueModelOptions& given, const Eigen::VectorXd& input_scale)
     : options_(given.ForDimension(static_cast<int>(input_scale.size()))) {
+  CHECK(options_.basis == Basis::kNeurons) << "a spline model is built on its grid";
   const int n = static_cast<int>(input_scale.size());
   const ValueModelOptions& options = options_;
   const int num_hidden = options.num_hidden;
@@ -92,6 +93,7 @@ ValueModel::ValueModel(const ValueModelOptions& given, const Eigen::VectorXd& in
 ValueModel::ValueModel(const ValueModelOptions& options, const Eigen::MatrixXd& weights,
                        const Eigen::VectorXd& biases, const Eigen::VectorXd& beta)
     : options_(options), weights_(weights), biases_(biases), beta_(beta) {
+  CHECK(options.basis == Basis::kNeurons) << "a spline model is built on its grid";
   CHECK_EQ(weights.rows(), biases.size());
   CHECK_EQ(weights.rows(), beta.size());
   options_.num_hidden = static_cast<int>(weights.rows());

@@ -15,6 +15,9 @@
 namespace xtfc {
 namespace {
 
+// The refit's dense starts x features matrix, at most (it is copied by the SVD): 400 MB.
+constexpr double kMaxRefitEntries = 5e7;
+
 // The largest of x, NaN if x is empty: a NaN (a diverged closed loop, a V that overflowed) makes
 // the maximum NaN rather than vanish.
 double MaxOrNaN(const std::vector<double>& x) {
@@ -90,6 +93,14 @@ BasisRefit Refit(const ValueModel& basis, const StartList& fitted, const StartLi
   const int num_hidden = basis.num_hidden();
   const int rows = static_cast<int>(fitted.size());
   out.num_hidden = num_hidden;
+  // The fit is dense in the basis: a spline's coefficients can number millions.
+  if (static_cast<double>(rows) * num_hidden > kMaxRefitEntries) {
+    std::ostringstream why;
+    why << "a dense refit of " << num_hidden << " features at " << rows
+        << " starts is too large (at most " << kMaxRefitEntries << " entries)";
+    out.message = why.str();
+    return out;
+  }
   // Rows scaled by 1 / J_opt fit the relative errors verification reports; columns scaled to
   // unit norm so that the damping means the same for every model.
   Eigen::MatrixXd a(rows, num_hidden);
@@ -196,6 +207,8 @@ BasisFitReport FitBasisToOptimum(const ValueModel& model, const VerificationRepo
   const Eigen::VectorXd input_scale = internal::InputScale(options.lower, options.upper);
   for (int size : options.sizes) {
     ValueModelOptions drawn = model.options();
+    // Fresh bases are neurons, whatever the model's own.
+    drawn.basis = Basis::kNeurons;
     drawn.num_hidden = size;
     drawn.seed = DeriveSeed(options.seed, 1000 + static_cast<uint64_t>(size));
     ValueModel fresh(drawn, input_scale);

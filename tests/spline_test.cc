@@ -230,6 +230,42 @@ TEST(SplineSolve, LimitedProblemMatchesTheVerifier) {
   EXPECT_EQ(s.learned_worse_than_lqr, 0);
 }
 
+// The basis fit refits a spline model's own coefficients to J_opt, and draws its fresh bases as
+// neurons.
+TEST(SplineModel, BasisFitRefitsTheSplineAndDrawsNeurons) {
+  const ValueModel truth = [] {
+    ValueModel m = RandomSplineModel(7);
+    *m.mutable_beta() *= 0.01;
+    return m;
+  }();
+  ValueModel trained = truth;
+  trained.mutable_beta()->setZero();
+  VerificationReport report;
+  const PointMatrix starts = SpreadPoints(Eigen::Vector2d(-1, -2), Eigen::Vector2d(1.5, 2), 120, 4);
+  for (int r = 0; r < starts.rows(); ++r) {
+    StartVerification v;
+    v.x0 = starts.row(r).transpose();
+    v.optimizer_success = v.optimizer_converged = true;
+    v.j_opt = truth.Value(v.x0.data());
+    ASSERT_GT(v.j_opt, 0);
+    v.value = trained.Value(v.x0.data());
+    v.value_error = std::abs(v.value - v.j_opt) / v.j_opt;
+    report.starts.push_back(v);
+  }
+  report.summary = internal::Summarize(report.starts);
+  BasisFitOptions options;
+  options.sizes = {20};
+  options.lower = Eigen::Vector2d(-1, -2);
+  options.upper = Eigen::Vector2d(1.5, 2);
+  const BasisFitReport fit = FitBasisToOptimum(trained, report, options);
+  ASSERT_TRUE(fit.success) << fit.message;
+  EXPECT_EQ(fit.refit.num_hidden, trained.num_hidden());
+  EXPECT_GE(fit.model_median, 1e-4);
+  ASSERT_EQ(fit.sizes.size(), 1u);
+  EXPECT_EQ(fit.sizes[0].num_hidden, 20);
+  EXPECT_TRUE(fit.sizes[0].success) << fit.sizes[0].message;
+}
+
 // Bad spline settings are refused before any work.
 TEST(SplineSolve, RejectsBadOptions) {
   std::string error;
@@ -250,7 +286,12 @@ TEST(SplineSolve, RejectsBadOptions) {
   SolverSummary summary;
   EXPECT_FALSE(Solve(DoubleIntegrator(), options, &model, &summary));
   EXPECT_NE(summary.message.find("spline_spacing"), std::string::npos) << summary.message;
+  // More points than the machine holds, refused before any is drawn.
   options.model.spline_spacing = 0;
+  options.spline_points_per_cell = 1000000;
+  EXPECT_FALSE(Solve(DoubleIntegrator(), options, &model, &summary));
+  EXPECT_NE(summary.message.find("spline_points_per_cell"), std::string::npos) << summary.message;
+  options.spline_points_per_cell = 4;
   EXPECT_FALSE(Solve(Chain<5>(), options, &model, &summary));
   EXPECT_NE(summary.message.find("at most 4 states"), std::string::npos) << summary.message;
 }

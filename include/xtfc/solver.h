@@ -28,6 +28,7 @@
 #include <cstdint>
 #include <iomanip>
 #include <memory>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -259,6 +260,10 @@ ceres::Solver::Options SplineCeresOptions();
 // SolverOptions::spline_ceres_defaults: each of ceres' settings that holds the neurons' default
 // replaced by the spline's (dogleg only with a direct linear solver).
 void UseSplineCeresDefaults(ceres::Solver::Options* ceres);
+// Whether a spline solve on grid, with points_per_cell in each cell and other_points besides,
+// fits this machine's memory; false with the reason ("spline_points_per_cell: ...") otherwise.
+bool CheckSplineSize(const SplineGrid& grid, int points_per_cell, double other_points,
+                     std::string* error);
 
 }  // namespace internal
 }  // namespace xtfc
@@ -480,6 +485,10 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
                        options.model.spline_spacing, &grid, &summary->message)) {
       return false;
     }
+    if (!CheckSplineSize(grid, options.spline_points_per_cell, points.rows(),
+                         &summary->message)) {
+      return false;
+    }
     const bool same_grid = initial != nullptr && initial->is_spline() && initial->grid() == grid;
     if (same_grid) {
       *model = *initial;
@@ -560,6 +569,8 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
     summary->warm_start_seconds = setup.Seconds();
 
     ceres::Solver::Options ceres_options = options.ceres;
+    // rms(weighted residual) <= tol rms(weighted r), both weighted alike (for exponents above
+    // one the points near the origin weigh most in both).
     CostThreshold threshold(0.5 * options.residual_tolerance * options.residual_tolerance *
                             mean_r2);
     if (options.residual_tolerance > 0) ceres_options.callbacks.push_back(&threshold);
@@ -568,6 +579,9 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
     const Stopwatch refine;
     if (ceres_options.max_num_iterations == 0) {
       summary->outcome = SolveOutcome::kNotRefined;
+      double cost = 0;
+      ceres_problem.Evaluate(ceres::Problem::EvaluateOptions(), &cost, nullptr, nullptr, nullptr);
+      summary->warm_start_cost = summary->initial_cost = summary->final_cost = cost;
     } else {
       summary->refined = true;
       ceres::Solve(ceres_options, &ceres_problem, &summary->ceres);
@@ -614,24 +628,27 @@ bool SolveOnPoints(const Problem& problem, const SolverOptions& given, const Poi
     return false;
   }
   if (!internal::ValidateDomain(lower, upper, &summary->message)) return false;
-  if (options.model.basis == Basis::kSpline) {
-    if (data != nullptr && data->costs.size() > 0) {
-      summary->message = "rollouts: the spline basis fits the HJB alone";
-      return false;
-    }
-    if (!internal::SolveSplineOnPoints(problem, options, points, lower, upper, model, summary,
-                                       initial)) {
-      return false;
-    }
-    summary->total_seconds += total.Seconds();
-    summary->success = true;
-    return true;
-  }
   if (initial != nullptr && (initial->num_states() != n || initial->beta().size() < 1 ||
                              !initial->beta().allFinite())) {
     summary->message = "the initial model must have " + std::to_string(n) +
                        " states and a finite beta";
     return false;
+  }
+  if (options.model.basis == Basis::kSpline) {
+    if (data != nullptr && data->costs.size() > 0) {
+      summary->message = "rollouts: the spline basis fits the HJB alone";
+      return false;
+    }
+    // A copy: initial may be *model, which the solve replaces before it projects initial's V.
+    std::optional<ValueModel> start;
+    if (initial != nullptr) start = *initial;
+    if (!internal::SolveSplineOnPoints(problem, options, points, lower, upper, model, summary,
+                                       start ? &*start : nullptr)) {
+      return false;
+    }
+    summary->total_seconds += total.Seconds();
+    summary->success = true;
+    return true;
   }
   *model = initial != nullptr ? *initial
                               : ValueModel(options.model, internal::InputScale(lower, upper));
@@ -742,11 +759,18 @@ bool CheckSolvable(const Problem& problem, const SolverOptions& given, std::stri
                " states; this problem has " + std::to_string(n);
       return false;
     }
-    // The grid over the domain alone; a grown training region can only add to it.
+    // The grid over the domain alone; a grown training region can only add to it (a round
+    // too large for the machine is not kept: Solve).
     SplineGrid grid;
     if (!internal::SplineGridFor(problem.domain.lower, problem.domain.upper,
                                  internal::InputScale(problem.domain.lower, problem.domain.upper),
                                  options.model.spline_spacing, &grid, error)) {
+      return false;
+    }
+    const double share =
+        options.region.type == TrainingRegion::kTrajectories ? options.region.point_share : 0.0;
+    if (!internal::CheckSplineSize(grid, options.spline_points_per_cell,
+                                   options.num_points * (1.0 + share), error)) {
       return false;
     }
   }
@@ -904,7 +928,13 @@ bool Solve(const Problem& problem, const SolverOptions& given, ValueModel* model
       const ValueModel* start = previous.is_spline() ? &previous : nullptr;
       if (!SolveOnPoints(problem, options, grown, domain_lower, domain_upper, model, summary,
                          start, nullptr, &lqr)) {
-        return false;
+        // The spline's grid grows with the region and can outgrow its limits; the model of the
+        // domain stands.
+        if (!previous.is_spline()) return false;
+        const std::string why = summary->message;
+        restore(previous, previous_summary);
+        summary->region_note = "not grown: " + why;
+        break;
       }
       const TrajectoryTube after =
           SampleTrajectoryTube(problem, *model, domain_lower, domain_upper, options.region, 0,

@@ -74,8 +74,8 @@ const char* OriginConstraintToString(OriginConstraint constraint);
 int DefaultNumHidden(int num_states);
 double DefaultWeightScale(int num_states);
 // The spline's cell width relative to the half widths: fine enough to resolve where a bound
-// switches in one or two states, coarse enough above that 4^n coefficients a point and the
-// grid's (1/spacing)^n cells stay a sparse solve of seconds (README, "The spline basis").
+// switches in one or two states, coarser above, where a point's 4^n coefficients and the
+// domain's (2/spacing)^n cells make each sparse step far costlier (README, "The spline basis").
 double DefaultSplineSpacing(int num_states);
 
 struct ValueModelOptions {

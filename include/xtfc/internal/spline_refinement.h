@@ -13,6 +13,8 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <iomanip>
+#include <sstream>
 #include <string>
 #include <utility>
 #include <vector>
@@ -204,10 +206,11 @@ inline bool SplineGridFor(const Eigen::VectorXd& lower, const Eigen::VectorXd& u
   const Eigen::VectorXi cells = SplineGrid::CellsFor(lower, upper, scale, spacing);
   const double count = SplineGrid::CountCoefficients(cells);
   if (!(count <= kMaxSplineCoefficients)) {
-    *error = "spline_spacing: the grid over the training box would have " +
-             std::to_string(static_cast<long long>(count)) + " coefficients (at most " +
-             std::to_string(static_cast<long long>(kMaxSplineCoefficients)) +
-             "); raise the spacing";
+    std::ostringstream why;
+    why << std::setprecision(12) << "spline_spacing: the grid over the training box would have "
+        << count << " coefficients (at most " << kMaxSplineCoefficients
+        << "); raise the spacing";
+    *error = why.str();
     return false;
   }
   *grid = SplineGrid(lower, upper, cells);
