@@ -1726,7 +1726,8 @@ bool OptionsFromFlags(int num_states, SolverOptions* options, std::string* error
   const double share =
       options->region.type == TrainingRegion::kTrajectories ? options->region.point_share : 0.0;
   const int data_rows = options->rollouts.starts * options->rollouts.per_trajectory;
-  // The spline's matrices are sparse; its grid's size is checked where it is built.
+  // The spline's matrices are sparse: CheckSolvable bounds its grid and memory
+  // (internal::CheckSplineSize).
   if (model.basis == Basis::kSpline) return true;
   return CheckMemory(options->num_points, options->model.num_hidden, share, data_rows, error);
 }

@@ -21,8 +21,8 @@
 //
 // With options.basis = Basis::kSpline, eta is instead a tensor-product cubic B-spline on a grid
 // over the training box (spline_grid.h), beta its coefficients, and the same constrained
-// expression holds: V(x) = x^T P x + eta(x) - T2[eta](x) (or its kValue / kValueAndGradient
-// forms). A spline is local: each point touches 4^n coefficients, so a step of the refinement is
+// expression holds: V(x) = x^T P x + eta(x) - T2[eta](x), with kValueGradientHessian only (its
+// warm start is beta = 0, the LQR value). A spline is local: each point touches 4^n coefficients, so a step of the refinement is
 // a sparse solve, and the grid resolves where u* switches between bounds, which random smooth
 // features fit slowly (README, "The spline basis"). weights() and biases() are then empty, and
 // num_hidden() is the number of coefficients.
