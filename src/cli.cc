@@ -1560,8 +1560,7 @@ bool OptionsFromFlags(int num_states, SolverOptions* options, std::string* error
     return false;
   }
   if (model.basis == Basis::kSpline && num_states > kMaxSplineStates) {
-    *error = "--basis=spline takes at most " + std::to_string(kMaxSplineStates) +
-             " states; this problem has " + std::to_string(num_states);
+    *error = "--basis=" + internal::TooManySplineStates(num_states);
     return false;
   }
   model.spline_spacing = FLAGS_spline_spacing;
@@ -1702,9 +1701,7 @@ bool OptionsFromFlags(int num_states, SolverOptions* options, std::string* error
       return gflags::GetCommandLineFlagInfoOrDie(flag).is_default;
     };
     if (unset("linear_solver")) c.linear_solver_type = spline.linear_solver_type;
-    // Dogleg needs a factorisation: with --linear_solver=cgnr LM stays.
-    if (unset("trust_region_strategy") && c.linear_solver_type != ceres::CGNR &&
-        c.linear_solver_type != ceres::ITERATIVE_SCHUR) {
+    if (unset("trust_region_strategy") && !internal::IsIterative(c.linear_solver_type)) {
       c.trust_region_strategy_type = spline.trust_region_strategy_type;
     }
     if (unset("initial_trust_region_radius")) {

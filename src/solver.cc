@@ -298,10 +298,8 @@ void UseSplineCeresDefaults(ceres::Solver::Options* ceres) {
   if (ceres->linear_solver_type == neurons.linear_solver_type) {
     ceres->linear_solver_type = spline.linear_solver_type;
   }
-  // Dogleg needs a factorisation; with an iterative solver asked for, LM stays.
-  const bool iterative = ceres->linear_solver_type == ceres::CGNR ||
-                         ceres->linear_solver_type == ceres::ITERATIVE_SCHUR;
-  if (ceres->trust_region_strategy_type == neurons.trust_region_strategy_type && !iterative) {
+  if (ceres->trust_region_strategy_type == neurons.trust_region_strategy_type &&
+      !IsIterative(ceres->linear_solver_type)) {
     ceres->trust_region_strategy_type = spline.trust_region_strategy_type;
   }
   if (ceres->initial_trust_region_radius == neurons.initial_trust_region_radius) {

@@ -470,8 +470,7 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
   constexpr int n = Problem::kNumStates;
   constexpr int m = Problem::kNumControls;
   if constexpr (n > kMaxSplineStates) {
-    summary->message = "basis: spline takes at most " + std::to_string(kMaxSplineStates) +
-                       " states; this problem has " + std::to_string(n);
+    summary->message = "basis: " + TooManySplineStates(n);
     return false;
   } else {
     const Stopwatch setup;
@@ -514,6 +513,7 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
 
     std::vector<SplinePoint<n, m>> data(count);
     double mean_r = 0;
+    std::vector<double> values;  // the features' values, which the HJB residual does not use
     for (int p = 0; p < count; ++p) {
       const double* x = all.row(p).data();
       SplinePoint<n, m>& d = data[p];
@@ -521,7 +521,6 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
       problem.InputMatrix(x, d.input);
       d.state_cost = problem.StateCost(x);
       model->QuadraticGradient(x, d.quadratic_gradient);
-      std::vector<double> values;
       model->SparseFeatures(x, &d.indices, &values, &d.gradients);
       mean_r += d.state_cost / count;
     }
@@ -755,8 +754,7 @@ bool CheckSolvable(const Problem& problem, const SolverOptions& given, std::stri
   if (!ValidateProblem(problem, error)) return false;
   if (options.model.basis == Basis::kSpline) {
     if (n > kMaxSplineStates) {
-      *error = "basis: spline takes at most " + std::to_string(kMaxSplineStates) +
-               " states; this problem has " + std::to_string(n);
+      *error = "basis: " + internal::TooManySplineStates(n);
       return false;
     }
     // The grid over the domain alone; a grown training region can only add to it (a round

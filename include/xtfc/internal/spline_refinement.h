@@ -24,6 +24,7 @@
 #include "ceres/dynamic_autodiff_cost_function.h"
 #include "ceres/problem.h"
 #include "ceres/solver.h"
+#include "ceres/types.h"
 #include "ceres/sized_cost_function.h"
 #include "xtfc/control.h"
 #include "xtfc/hjb_residual.h"
@@ -33,6 +34,17 @@
 
 namespace xtfc {
 namespace internal {
+
+// Why a problem of n states cannot take the spline basis (n > kMaxSplineStates).
+inline std::string TooManySplineStates(int n) {
+  return "spline takes at most " + std::to_string(kMaxSplineStates) + " states; this problem has " +
+         std::to_string(n);
+}
+
+// Dogleg needs a factorisation: with an iterative linear solver the spline keeps LM.
+inline bool IsIterative(ceres::LinearSolverType type) {
+  return type == ceres::CGNR || type == ceres::ITERATIVE_SCHUR;
+}
 
 // One collocation point's fixed data: A(x), B(x), r(x), its weight, 2 P x and its features'
 // gradients (n per coefficient, ValueModel::SparseFeatures).
