@@ -322,12 +322,15 @@ bool CheckSplineSize(const SplineGrid& grid, int points_per_cell, double other_p
   double cells = 1;
   for (int i = 0; i < n; ++i) cells *= grid.cells()[i];
   const double points = cells * points_per_cell + other_points;
-  // A point's coefficients (its cell's and the origin's); Ceres' sparse normal equations hold a
-  // product term for each pair of them while it builds J^T J's structure, and the points' own
-  // data hold each one's gradient and index.
-  const double entries = 2.0 * std::pow(4.0, n);
-  const double bytes = points * (16.0 * entries * entries + entries * (8.0 * n + 40.0)) +
-                       200.0 * grid.num_coefficients();
+  // A point's residual is over at most two runs (kSplineRun) per line of its cell's 4^n
+  // coefficients, and the origin's block. Ceres' sparse normal equations hold a product term for
+  // each pair of a residual's blocks while they build J^T J's structure; the points' own data
+  // hold each coefficient's gradient and place; J^T J and its Cholesky factor have about 7^n
+  // entries per coefficient, with room for fill.
+  const double entries = std::pow(4.0, n);
+  const double blocks = 2.0 * std::pow(4.0, n - 1) + 1;
+  const double bytes = points * (8.0 * blocks * (blocks + 1) + entries * (8.0 * n + 48.0)) +
+                       grid.num_coefficients() * (32.0 * std::pow(7.0, n) + 200.0);
   const double memory = static_cast<double>(sysconf(_SC_PHYS_PAGES)) * sysconf(_SC_PAGE_SIZE);
   std::ostringstream out;
   out << std::setprecision(3);

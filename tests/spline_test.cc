@@ -5,6 +5,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -35,6 +36,15 @@ ValueModel RandomSplineModel(uint64_t seed = 3) {
   p << 2.0, 0.3, 0.3, 1.0;
   model.set_quadratic(p);
   return model;
+}
+
+// beta with its origin coefficients moved onto the origin constraint's null space, where the
+// solve keeps them.
+void ProjectOntoOriginNullSpace(const internal::SplineBlocks& layout, Eigen::VectorXd* beta) {
+  Eigen::VectorXd b(layout.origin.size());
+  for (size_t k = 0; k < layout.origin.size(); ++k) b[k] = (*beta)[layout.origin[k]];
+  b = layout.null_space * (layout.null_space.transpose() * b);
+  for (size_t k = 0; k < layout.origin.size(); ++k) (*beta)[layout.origin[k]] = b[k];
 }
 
 // The splines sum to one with zero gradient everywhere, also outside the box, where the boundary
@@ -121,6 +131,75 @@ TEST(SplineModel, OriginConstraint) {
   }
 }
 
+// The solve's blocks: each coefficient in one block, the blocks contiguous and in order in the
+// places, block 0 the origin's 4^n, the others runs along the last axis.
+TEST(SplineBlocks, PartitionTheCoefficients) {
+  const SplineGrid grid(Eigen::Vector3d(-1.0, -0.7, -2.0), Eigen::Vector3d(1.0, 1.3, 1.0),
+                        Eigen::Vector3i(5, 6, 9));
+  const internal::SplineBlocks layout = internal::MakeSplineBlocks(grid, internal::kSplineRun);
+  const int count = grid.num_coefficients();
+  ASSERT_EQ(layout.origin.size(), 64u);
+  EXPECT_EQ(layout.size[0], 64);
+  EXPECT_EQ(layout.constraint.rows(), 10);
+  EXPECT_EQ(layout.null_space.cols(), 54);
+  EXPECT_LT((layout.null_space.transpose() * layout.null_space -
+             Eigen::MatrixXd::Identity(54, 54)).norm(), 1e-12);
+  EXPECT_LT((layout.constraint * layout.null_space).norm(), 1e-12 * layout.constraint.norm());
+  std::vector<int> seen(count, 0);
+  for (int c = 0; c < count; ++c) {
+    const int b = layout.block[c];
+    ASSERT_GE(b, 0);
+    ASSERT_LT(b, static_cast<int>(layout.start.size()));
+    EXPECT_GE(layout.place[c], layout.start[b]);
+    EXPECT_LT(layout.place[c], layout.start[b] + layout.size[b]);
+    ++seen[layout.place[c]];
+    EXPECT_EQ(b == 0, std::find(layout.origin.begin(), layout.origin.end(), c) !=
+                          layout.origin.end());
+    EXPECT_LE(layout.size[b], b == 0 ? 64 : internal::kSplineRun);
+  }
+  for (int place : seen) EXPECT_EQ(place, 1);
+  for (size_t b = 1; b < layout.start.size(); ++b) {
+    EXPECT_EQ(layout.start[b], layout.start[b - 1] + layout.size[b - 1]);
+  }
+  // A point's row: at most two runs per line of its cell, and the origin's block.
+  const Eigen::Vector3d x(0.33, 1.2, -1.9);
+  std::vector<int> indices;
+  grid.ForEachLocal(x.data(), x.data(), [&](int index, double, const double*) {
+    indices.push_back(index);
+  });
+  internal::SplineRow row;
+  row.Locate(layout, indices);
+  EXPECT_LE(row.blocks.size(), 2u * 16u);
+  EXPECT_GE(row.blocks.size(), 16u);
+  for (size_t k = 0; k < indices.size(); ++k) {
+    EXPECT_EQ(layout.start[row.blocks[row.slot[k]]] + row.offset[k], layout.place[indices[k]]);
+  }
+}
+
+// On the null space the Taylor terms vanish: V = x^T P x + S with the local splines alone, which
+// is what the solve's residuals compute. Off it they do not, and a start there is projected.
+TEST(SplineBlocks, OnTheNullSpaceVIsTheLocalSum) {
+  ValueModel model = RandomSplineModel();
+  const internal::SplineBlocks layout =
+      internal::MakeSplineBlocks(model.grid(), internal::kSplineRun);
+  EXPECT_FALSE(internal::OnOriginNullSpace(layout, model.beta()));
+  ProjectOntoOriginNullSpace(layout, model.mutable_beta());
+  EXPECT_TRUE(internal::OnOriginNullSpace(layout, model.beta()));
+  for (const Eigen::Vector2d x : {Eigen::Vector2d(0.02, -0.05), Eigen::Vector2d(1.2, 1.7),
+                                  Eigen::Vector2d(-0.8, 0.3), Eigen::Vector2d(2.0, -2.5)}) {
+    double local = x.dot(model.quadratic() * x), gradient[2];
+    model.QuadraticGradient(x.data(), gradient);
+    model.grid().ForEachLocal(x.data(), x.data(), [&](int index, double v, const double* g) {
+      local += model.beta()[index] * v;
+      for (int i = 0; i < 2; ++i) gradient[i] += model.beta()[index] * g[i];
+    });
+    double vx[2];
+    model.Gradient(x.data(), vx);
+    EXPECT_NEAR(model.Value(x.data()), local, 1e-12 * (1 + std::abs(local))) << x.transpose();
+    for (int i = 0; i < 2; ++i) EXPECT_NEAR(vx[i], gradient[i], 1e-11 * (1 + std::abs(vx[i])));
+  }
+}
+
 // The structured Jacobian (the envelope theorem) is the autodiff one, with the control limit
 // active and not.
 TEST(SplineModel, StructuredJacobianIsAutodiff) {
@@ -137,6 +216,10 @@ TEST(SplineModel, StructuredJacobianIsAutodiff) {
   std::normal_distribution<double> normal;
   for (int k = 0; k < model.num_hidden(); ++k) (*model.mutable_beta())[k] = 3 * normal(engine);
   const ControlLaw<1> law = MakeControlLaw(problem);
+  const internal::SplineBlocks layout =
+      internal::MakeSplineBlocks(model.grid(), internal::kSplineRun);
+  ProjectOntoOriginNullSpace(layout, model.mutable_beta());
+  std::vector<double> places = internal::ToPlaces(layout, model.beta());
   int saturated = 0;
   for (const Eigen::Vector2d x :
        {Eigen::Vector2d(0.05, -0.1), Eigen::Vector2d(1.4, 1.9), Eigen::Vector2d(-1.2, 0.4)}) {
@@ -146,31 +229,39 @@ TEST(SplineModel, StructuredJacobianIsAutodiff) {
     point.state_cost = problem.StateCost(x.data());
     point.weight = 0.7;
     model.QuadraticGradient(x.data(), point.quadratic_gradient);
-    std::vector<double> values;
-    model.SparseFeatures(x.data(), &point.indices, &values, &point.gradients);
-    const int count = static_cast<int>(point.indices.size());
-    std::vector<double> coefficients(count);
-    std::vector<const double*> blocks(count);
-    for (int k = 0; k < count; ++k) {
-      coefficients[k] = model.beta()[point.indices[k]];
-      blocks[k] = &coefficients[k];
-    }
-    internal::SplineHjbCostFunction<2, 1> structured(&point, &law);
+    std::vector<int> indices;
+    model.grid().ForEachLocal(x.data(), x.data(), [&](int index, double, const double* g) {
+      indices.push_back(index);
+      point.gradients.insert(point.gradients.end(), g, g + 2);
+    });
+    point.row.Locate(layout, indices);
+    const std::vector<int32_t> sizes = point.row.Sizes(layout);
+    const std::vector<double*> blocks = point.row.Pointers(layout, places.data());
+    const int count = static_cast<int>(sizes.size());
+    EXPECT_LT(count, 16);  // runs of coefficients, not one block each
+    internal::SplineHjbCostFunction<2, 1> structured(&point, &law, &layout);
     ceres::DynamicAutoDiffCostFunction<internal::SplineHjbFunctor<2, 1>, kAutoDiffStride> autodiff(
         new internal::SplineHjbFunctor<2, 1>(&point, &law));
-    for (int k = 0; k < count; ++k) autodiff.AddParameterBlock(1);
+    for (int size : sizes) autodiff.AddParameterBlock(size);
     autodiff.SetNumResiduals(1);
-    std::vector<double> ja(count), jb(count);
+    std::vector<std::vector<double>> ja(count), jb(count);
     std::vector<double*> pa(count), pb(count);
     for (int k = 0; k < count; ++k) {
-      pa[k] = &ja[k];
-      pb[k] = &jb[k];
+      // Filled with NaN: every entry, the zeros too, must be written.
+      ja[k].assign(sizes[k], std::nan(""));
+      jb[k].assign(sizes[k], std::nan(""));
+      pa[k] = ja[k].data();
+      pb[k] = jb[k].data();
     }
     double ra, rb;
     ASSERT_TRUE(structured.Evaluate(blocks.data(), &ra, pa.data()));
     ASSERT_TRUE(autodiff.Evaluate(blocks.data(), &rb, pb.data()));
     EXPECT_NEAR(ra, rb, 1e-12 * (1 + std::abs(ra)));
-    for (int k = 0; k < count; ++k) EXPECT_NEAR(ja[k], jb[k], 1e-10 * (1 + std::abs(ja[k])));
+    for (int k = 0; k < count; ++k) {
+      for (int j = 0; j < sizes[k]; ++j) {
+        EXPECT_NEAR(ja[k][j], jb[k][j], 1e-10 * (1 + std::abs(ja[k][j])));
+      }
+    }
     // Whether this point's control is on its bound.
     double vx[2], u[1];
     model.Gradient(x.data(), vx);
@@ -228,6 +319,70 @@ TEST(SplineSolve, LimitedProblemMatchesTheVerifier) {
   EXPECT_LE(s.max_value_error, 1e-4);
   EXPECT_LE(s.max_learned_gap, 1e-4);
   EXPECT_EQ(s.learned_worse_than_lqr, 0);
+}
+
+// A spline start off the origin constraint's null space (a model from elsewhere, on the same
+// grid) is projected onto it, which keeps its V: with no refinement the solve returns it.
+TEST(SplineSolve, StartOffTheNullSpaceKeepsItsValue) {
+  const Pendulum problem;
+  SolverOptions options;
+  options.model.basis = Basis::kSpline;
+  options.ceres.max_num_iterations = 0;
+  options.model.spline_spacing = 0.25;
+  const SplineGrid grid(problem.domain.lower, problem.domain.upper,
+                        SplineGrid::CellsFor(problem.domain.lower, problem.domain.upper,
+                                             internal::InputScale(problem.domain.lower,
+                                                                  problem.domain.upper),
+                                             options.model.spline_spacing));
+  ValueModel start(options.model, grid);
+  start.set_quadratic(SolveLqr(problem).p);
+  std::mt19937_64 engine(9);
+  std::normal_distribution<double> normal;
+  for (int k = 0; k < start.num_hidden(); ++k) (*start.mutable_beta())[k] = 0.1 * normal(engine);
+  const internal::SplineBlocks layout = internal::MakeSplineBlocks(grid, internal::kSplineRun);
+  ASSERT_FALSE(internal::OnOriginNullSpace(layout, start.beta()));
+  const PointMatrix points = SamplePoints(Sampling::kHalton, problem.domain.lower,
+                                          problem.domain.upper, 200, 1);
+  ValueModel model;
+  SolverSummary summary;
+  ASSERT_TRUE(SolveOnPoints(problem, options, points, problem.domain.lower, problem.domain.upper,
+                            &model, &summary, &start))
+      << summary.message;
+  ASSERT_TRUE(model.grid() == grid);
+  EXPECT_TRUE(internal::OnOriginNullSpace(layout, model.beta()));
+  const PointMatrix held_out = ValidationPoints(problem.domain.lower, problem.domain.upper, 11);
+  for (int i = 0; i < held_out.rows(); ++i) {
+    const double* x = held_out.row(i).data();
+    EXPECT_NEAR(model.Value(x), start.Value(x), 1e-9 * (1 + std::abs(start.Value(x))));
+  }
+}
+
+// Three states, where V is not the LQR value (Q R not a multiple of I): the solve on its blocks,
+// the origin's on the null space and the elimination by nested dissection, against the
+// optimiser at starts whose optimal trajectories stay in the domain.
+TEST(SplineSolve, ThreeStatesMatchTheVerifier) {
+  Detumbling problem;
+  problem.state_weight << 1.0, 2.0, 3.0;
+  SolverOptions options;
+  options.model.basis = Basis::kSpline;
+  options.model.spline_spacing = 0.125;
+  options.region.type = TrainingRegion::kDomain;
+  options.ceres.num_threads = 2;
+  ValueModel model;
+  SolverSummary summary;
+  ASSERT_TRUE(Solve(problem, options, &model, &summary)) << summary.message;
+  EXPECT_TRUE(summary.refined);
+  EXPECT_EQ(model.num_hidden(), 19 * 19 * 19);
+  const PointMatrix starts =
+      SpreadPoints(-0.5 * Eigen::Vector3d::Ones(), 0.5 * Eigen::Vector3d::Ones(), 8, 3);
+  VerificationOptions verification;
+  verification.num_threads = 2;
+  const VerificationReport report = Verify(problem, model, starts, verification);
+  const VerificationSummary& s = report.summary;
+  ASSERT_EQ(s.verified, 8);
+  EXPECT_LE(s.median_value_error, 1e-4);
+  EXPECT_LE(s.max_value_error, 1e-3);
+  EXPECT_LE(s.max_learned_gap, 1e-4);
 }
 
 // The basis fit refits a spline model's own coefficients to J_opt, and draws its fresh bases as

@@ -489,6 +489,10 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
       return false;
     }
     const bool same_grid = initial != nullptr && initial->is_spline() && initial->grid() == grid;
+    const SplineBlocks layout = MakeSplineBlocks(grid, kSplineRun);
+    // The solve keeps the origin's coefficients on the constraint's null space; a start off it
+    // (a model from elsewhere) is projected there, which keeps its V.
+    const bool start_as_is = same_grid && OnOriginNullSpace(layout, initial->beta());
     if (same_grid) {
       *model = *initial;
     } else {
@@ -506,14 +510,15 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
     all << points, cells;
     const int count = static_cast<int>(all.rows());
     summary->num_points = count;
-    if (initial != nullptr && !same_grid &&
-        !ProjectValue(*initial, all, options.ceres.num_threads, model, &summary->message)) {
+    if (initial != nullptr && !start_as_is &&
+        !ProjectValue(*initial, all, layout, options.ceres.num_threads, model,
+                      &summary->message)) {
       return false;
     }
 
     std::vector<SplinePoint<n, m>> data(count);
     double mean_r = 0;
-    std::vector<double> values;  // the features' values, which the HJB residual does not use
+    std::vector<int> indices;
     for (int p = 0; p < count; ++p) {
       const double* x = all.row(p).data();
       SplinePoint<n, m>& d = data[p];
@@ -521,7 +526,12 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
       problem.InputMatrix(x, d.input);
       d.state_cost = problem.StateCost(x);
       model->QuadraticGradient(x, d.quadratic_gradient);
-      model->SparseFeatures(x, &d.indices, &values, &d.gradients);
+      indices.clear();
+      grid.ForEachLocal(x, x, [&](int index, double, const double* gradient) {
+        indices.push_back(index);
+        d.gradients.insert(d.gradients.end(), gradient, gradient + n);
+      });
+      d.row.Locate(layout, indices);
       mean_r += d.state_cost / count;
     }
     const double exponent =
@@ -539,35 +549,35 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
 
     const ControlLaw<m> law = MakeControlLaw(problem);
     ceres::Problem ceres_problem;
-    double* beta = model->mutable_beta()->data();
-    std::vector<double*> blocks;
+    std::vector<double> places = ToPlaces(layout, model->beta());
     for (const SplinePoint<n, m>& d : data) {
-      blocks.clear();
-      for (int index : d.indices) blocks.push_back(beta + index);
       ceres::CostFunction* cost;
       if (options.jacobian == JacobianType::kAutoDiff) {
         using Functor = SplineHjbFunctor<n, m>;
         auto* autodiff =
             new ceres::DynamicAutoDiffCostFunction<Functor, kAutoDiffStride>(new Functor(&d, &law));
-        for (size_t k = 0; k < d.indices.size(); ++k) autodiff->AddParameterBlock(1);
+        for (int size : d.row.Sizes(layout)) autodiff->AddParameterBlock(size);
         autodiff->SetNumResiduals(1);
         cost = autodiff;
       } else {
-        cost = new SplineHjbCostFunction<n, m>(&d, &law);
+        cost = new SplineHjbCostFunction<n, m>(&d, &law, &layout);
       }
-      ceres_problem.AddResidualBlock(cost, nullptr, blocks);
+      ceres_problem.AddResidualBlock(cost, nullptr, d.row.Pointers(layout, places.data()));
     }
+    SetOriginManifold(layout, places.data(), &ceres_problem);
     if (options.regularization > 0) {
       const double scale = std::sqrt(options.regularization);
-      for (int k = 0; k < model->num_hidden(); ++k) {
-        if (ceres_problem.HasParameterBlock(beta + k)) {
-          ceres_problem.AddResidualBlock(new CoefficientPrior(scale), nullptr, beta + k);
+      for (size_t b = 0; b < layout.start.size(); ++b) {
+        double* block = places.data() + layout.start[b];
+        if (ceres_problem.HasParameterBlock(block)) {
+          ceres_problem.AddResidualBlock(new BlockPrior(scale, layout.size[b]), nullptr, block);
         }
       }
     }
     summary->warm_start_seconds = setup.Seconds();
 
     ceres::Solver::Options ceres_options = options.ceres;
+    UseDissectionOrdering(grid, layout, places.data(), ceres_problem, &ceres_options);
     // rms(weighted residual) <= tol rms(weighted r), both weighted alike (for exponents above
     // one the points near the origin weigh most in both).
     CostThreshold threshold(0.5 * options.residual_tolerance * options.residual_tolerance *
@@ -584,6 +594,7 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
     } else {
       summary->refined = true;
       ceres::Solve(ceres_options, &ceres_problem, &summary->ceres);
+      FromPlaces(layout, places, model->mutable_beta());
       summary->warm_start_cost = summary->ceres.initial_cost;
       summary->initial_cost = summary->ceres.initial_cost;
       if (!RecordRefinement(*model, summary)) return false;

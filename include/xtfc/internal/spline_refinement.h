@@ -1,17 +1,24 @@
 // The spline basis' solve (ValueModelOptions::basis = kSpline): Step 2 on a sparse problem.
 //
-// Every coefficient is its own Ceres parameter block and every collocation point a residual
-// block over the 4^n coefficients of its cell and the 4^n of the origin's (the constrained
-// expression's Taylor terms), so Ceres' sparse normal Cholesky (SuiteSparse) takes each
-// Levenberg-Marquardt step. The warm start needs no fit: with beta = 0 the model is the LQR
-// value x^T P x, which origin_constraint value_gradient_hessian fixes. Not a public header:
-// SolveOnPoints calls it.
+// The origin constraint ties the 4^n coefficients of the splines that do not vanish at the origin
+// together: on the null space of their Taylor functionals (value, gradient and Hessian at 0),
+// T2[S] = 0 and V = x^T P x + S, so a collocation point's residual depends on its own cell's 4^n
+// coefficients alone. Those 4^n form one Ceres parameter block on that null space
+// (SplineOriginManifold); every other coefficient is in a run along the last axis
+// (SplineBlocks), and each point is a residual block over the few blocks its cell touches. Ceres'
+// sparse normal Cholesky (SuiteSparse) takes each step; its set-up is per pair of a residual's
+// blocks, so fewer, larger blocks make it cheaper. The warm start needs no fit: with beta = 0 the
+// model is the LQR value x^T P x, which origin_constraint value_gradient_hessian fixes. Not a
+// public header: SolveOnPoints calls it.
 
 #ifndef XTFC_INTERNAL_SPLINE_REFINEMENT_H_
 #define XTFC_INTERNAL_SPLINE_REFINEMENT_H_
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <functional>
+#include <limits>
 #include <memory>
 #include <iomanip>
 #include <sstream>
@@ -20,8 +27,11 @@
 #include <vector>
 
 #include "Eigen/Core"
+#include "Eigen/QR"
 #include "ceres/cost_function.h"
 #include "ceres/dynamic_autodiff_cost_function.h"
+#include "ceres/manifold.h"
+#include "ceres/ordered_groups.h"
 #include "ceres/problem.h"
 #include "ceres/solver.h"
 #include "ceres/types.h"
@@ -46,8 +56,256 @@ inline bool IsIterative(ceres::LinearSolverType type) {
   return type == ceres::CGNR || type == ceres::ITERATIVE_SCHUR;
 }
 
-// One collocation point's fixed data: A(x), B(x), r(x), its weight, 2 P x and its features'
-// gradients (n per coefficient, ValueModel::SparseFeatures).
+// Coefficients per block along the last axis, away from the origin's block.
+constexpr int kSplineRun = 4;
+
+// The solve's parameter blocks over a grid's coefficients, and their storage: each block is
+// contiguous in a vector of "places" (ToPlaces, FromPlaces), block 0 the origin's.
+struct SplineBlocks {
+  std::vector<int> place;   // coefficient -> its place
+  std::vector<int> block;   // coefficient -> its block
+  std::vector<int> start;   // block -> its first place
+  std::vector<int> size;    // block -> its number of coefficients
+  std::vector<int> origin;  // block 0's coefficients, in place order
+  // The origin's Taylor functionals on block 0: value, gradient and the Hessian's upper triangle
+  // at x = 0, one row each; and an orthonormal basis of their null space.
+  Eigen::MatrixXd constraint;
+  Eigen::MatrixXd null_space;
+};
+
+inline SplineBlocks MakeSplineBlocks(const SplineGrid& grid, int run) {
+  const int n = grid.num_states();
+  SplineBlocks layout;
+  std::vector<double> rows;
+  const int num_rows = 1 + n + n * (n + 1) / 2;
+  const double zero[kMaxSplineStates] = {};
+  grid.ForEachLocalWithHessian(zero, [&](int index, double value, const double* gradient,
+                                         const double* hessian) {
+    layout.origin.push_back(index);
+    rows.push_back(value);
+    rows.insert(rows.end(), gradient, gradient + n);
+    for (int i = 0; i < n; ++i) {
+      for (int k = i; k < n; ++k) rows.push_back(hessian[i * n + k]);
+    }
+  });
+  const int num_origin = static_cast<int>(layout.origin.size());
+  layout.constraint = Eigen::Map<const Eigen::MatrixXd>(rows.data(), num_rows, num_origin);
+  const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(layout.constraint.transpose());
+  const Eigen::MatrixXd q = qr.householderQ();
+  layout.null_space = q.rightCols(num_origin - qr.rank());
+
+  const int count = grid.num_coefficients();
+  layout.place.assign(count, -1);
+  layout.block.assign(count, -1);
+  layout.start.push_back(0);
+  layout.size.push_back(num_origin);
+  for (int k = 0; k < num_origin; ++k) {
+    layout.place[layout.origin[k]] = k;
+    layout.block[layout.origin[k]] = 0;
+  }
+  // Runs aligned with the origin's first coefficient along the last axis, so that the origin's
+  // lines are cut into whole runs.
+  const int along_last = grid.cells()[n - 1] + 3;
+  const int phase = (layout.origin[0] % along_last) % run;
+  int next = num_origin;
+  int64_t previous = -1;
+  for (int c = 0; c < count; ++c) {
+    if (layout.block[c] == 0) {
+      previous = -1;
+      continue;
+    }
+    const int64_t key = static_cast<int64_t>(c / along_last) * (along_last + 1) +
+                        (c % along_last + run - phase) / run;
+    if (key != previous) {
+      layout.start.push_back(next);
+      layout.size.push_back(0);
+      previous = key;
+    }
+    layout.block[c] = static_cast<int>(layout.start.size()) - 1;
+    layout.place[c] = next++;
+    ++layout.size.back();
+  }
+  return layout;
+}
+
+// Ceres' groups for an elimination order by nested dissection of the blocks' grid: each box is
+// cut across its longest axis by a slab of the blocks within three coefficients of its middle,
+// which no spline couples across; the two halves are cut again, down to boxes of a few blocks,
+// which are group 0, and each slab's group is eliminated after those of the halves it divides.
+// CAMD orders within the groups. On a grid of three or more axes this fills the Cholesky factor
+// far less than Ceres' own AMD ordering.
+inline std::vector<int> DissectionGroups(const SplineGrid& grid, const SplineBlocks& layout) {
+  const int n = grid.num_states();
+  const int num_blocks = static_cast<int>(layout.start.size());
+  // Each block's extent along each axis, in coefficient indices.
+  std::vector<int> low(num_blocks * n, std::numeric_limits<int>::max());
+  std::vector<int> high(num_blocks * n, -1);
+  for (int c = 0; c < grid.num_coefficients(); ++c) {
+    const int b = layout.block[c];
+    int rest = c;
+    for (int i = n - 1; i >= 0; --i) {
+      const int k = rest % (grid.cells()[i] + 3);
+      rest /= grid.cells()[i] + 3;
+      low[b * n + i] = std::min(low[b * n + i], k);
+      high[b * n + i] = std::max(high[b * n + i], k);
+    }
+  }
+  constexpr int kLeafBlocks = 64;
+  constexpr int kTop = 1000;
+  std::vector<int> group(num_blocks, 0);
+  std::vector<int> all(num_blocks);
+  for (int b = 0; b < num_blocks; ++b) all[b] = b;
+  std::function<void(const std::vector<int>&, int)> cut = [&](const std::vector<int>& blocks,
+                                                                int depth) {
+    if (static_cast<int>(blocks.size()) <= kLeafBlocks) return;
+    int axis = 0, from = 0, to = 0;
+    for (int i = 0; i < n; ++i) {
+      int a = std::numeric_limits<int>::max(), z = -1;
+      for (int b : blocks) {
+        a = std::min(a, low[b * n + i]);
+        z = std::max(z, high[b * n + i]);
+      }
+      if (z - a > to - from) {
+        axis = i;
+        from = a;
+        to = z;
+      }
+    }
+    const int middle = (from + to) / 2 - 1;
+    std::vector<int> left, right;
+    for (int b : blocks) {
+      if (high[b * n + axis] < middle) {
+        left.push_back(b);
+      } else if (low[b * n + axis] > middle + 2) {
+        right.push_back(b);
+      } else {
+        group[b] = kTop - depth;
+      }
+    }
+    if (left.empty() || right.empty()) {
+      for (int b : blocks) group[b] = 0;
+      return;
+    }
+    cut(left, depth + 1);
+    cut(right, depth + 1);
+  };
+  cut(all, 0);
+  return group;
+}
+
+// Sets options' linear_solver_ordering to DissectionGroups' over the blocks problem holds, unless
+// the options have an ordering already or factor no sparse normal equations.
+inline void UseDissectionOrdering(const SplineGrid& grid, const SplineBlocks& layout,
+                                  double* places, const ceres::Problem& problem,
+                                  ceres::Solver::Options* options) {
+  if (options->linear_solver_type != ceres::SPARSE_NORMAL_CHOLESKY ||
+      options->linear_solver_ordering != nullptr) {
+    return;
+  }
+  const std::vector<int> groups = DissectionGroups(grid, layout);
+  auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
+  for (size_t b = 0; b < groups.size(); ++b) {
+    double* block = places + layout.start[b];
+    if (problem.HasParameterBlock(block)) ordering->AddElementToGroup(block, groups[b]);
+  }
+  options->linear_solver_ordering = std::move(ordering);
+}
+
+inline std::vector<double> ToPlaces(const SplineBlocks& layout, const Eigen::VectorXd& beta) {
+  std::vector<double> places(beta.size());
+  for (int c = 0; c < beta.size(); ++c) places[layout.place[c]] = beta[c];
+  return places;
+}
+
+inline void FromPlaces(const SplineBlocks& layout, const std::vector<double>& places,
+                       Eigen::VectorXd* beta) {
+  for (int c = 0; c < beta->size(); ++c) (*beta)[c] = places[layout.place[c]];
+}
+
+// Whether beta's origin coefficients are on the constraint's null space (to rounding).
+inline bool OnOriginNullSpace(const SplineBlocks& layout, const Eigen::VectorXd& beta) {
+  Eigen::VectorXd b(layout.origin.size());
+  for (size_t k = 0; k < layout.origin.size(); ++k) b[k] = beta[layout.origin[k]];
+  return (layout.constraint * b).norm() <= 1e-12 * layout.constraint.norm() * b.norm();
+}
+
+// Block 0 moves on the null space of the origin's Taylor functionals: x + N delta, N orthonormal.
+class SplineOriginManifold final : public ceres::Manifold {
+ public:
+  explicit SplineOriginManifold(Eigen::MatrixXd basis) : basis_(std::move(basis)) {}
+  int AmbientSize() const override { return static_cast<int>(basis_.rows()); }
+  int TangentSize() const override { return static_cast<int>(basis_.cols()); }
+  bool Plus(const double* x, const double* delta, double* x_plus_delta) const override {
+    Eigen::Map<Eigen::VectorXd>(x_plus_delta, AmbientSize()) =
+        Eigen::Map<const Eigen::VectorXd>(x, AmbientSize()) +
+        basis_ * Eigen::Map<const Eigen::VectorXd>(delta, TangentSize());
+    return true;
+  }
+  bool PlusJacobian(const double* /*x*/, double* jacobian) const override {
+    Eigen::Map<RowMajor>(jacobian, AmbientSize(), TangentSize()) = basis_;
+    return true;
+  }
+  bool Minus(const double* y, const double* x, double* y_minus_x) const override {
+    Eigen::Map<Eigen::VectorXd>(y_minus_x, TangentSize()) =
+        basis_.transpose() * (Eigen::Map<const Eigen::VectorXd>(y, AmbientSize()) -
+                              Eigen::Map<const Eigen::VectorXd>(x, AmbientSize()));
+    return true;
+  }
+  bool MinusJacobian(const double* /*x*/, double* jacobian) const override {
+    Eigen::Map<RowMajor>(jacobian, TangentSize(), AmbientSize()) = basis_.transpose();
+    return true;
+  }
+
+ private:
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  Eigen::MatrixXd basis_;
+};
+
+// A point's 4^n coefficients in the solve's blocks: the blocks it touches and, per coefficient,
+// that block's slot among them and the coefficient's offset in it.
+struct SplineRow {
+  std::vector<int> blocks;
+  std::vector<int> slot;
+  std::vector<int> offset;
+
+  void Locate(const SplineBlocks& layout, const std::vector<int>& indices) {
+    blocks.clear();
+    slot.clear();
+    offset.clear();
+    for (int index : indices) {
+      const int b = layout.block[index];
+      const auto found = std::find(blocks.begin(), blocks.end(), b);
+      slot.push_back(static_cast<int>(found - blocks.begin()));
+      if (found == blocks.end()) blocks.push_back(b);
+      offset.push_back(layout.place[index] - layout.start[b]);
+    }
+  }
+  // The blocks' sizes, for a cost function's parameter_block_sizes.
+  std::vector<int32_t> Sizes(const SplineBlocks& layout) const {
+    std::vector<int32_t> sizes;
+    for (int b : blocks) sizes.push_back(layout.size[b]);
+    return sizes;
+  }
+  // The blocks' storage in places.
+  std::vector<double*> Pointers(const SplineBlocks& layout, double* places) const {
+    std::vector<double*> pointers;
+    for (int b : blocks) pointers.push_back(places + layout.start[b]);
+    return pointers;
+  }
+  // Zeroes the Jacobian blocks Ceres asks for; true unless it asks for none.
+  bool ClearJacobians(const SplineBlocks* layout, double** jacobians) const {
+    if (jacobians == nullptr) return false;
+    for (size_t j = 0; j < blocks.size(); ++j) {
+      if (jacobians[j] != nullptr) {
+        std::fill(jacobians[j], jacobians[j] + layout->size[blocks[j]], 0.0);
+      }
+    }
+    return true;
+  }
+};
+
+// One collocation point's fixed data: A(x), B(x), r(x), its weight, 2 P x, its coefficients'
+// places and their splines' gradients (n per coefficient).
 template <int n, int m>
 struct SplinePoint {
   double drift[n];
@@ -55,7 +313,7 @@ struct SplinePoint {
   double state_cost = 0;
   double weight = 0;
   double quadratic_gradient[n];
-  std::vector<int> indices;
+  SplineRow row;
   std::vector<double> gradients;
 };
 
@@ -65,7 +323,7 @@ T SplineHjbResidual(const SplinePoint<n, m>& point, const ControlLaw<m>& law,
                     const T* coefficients, T* u) {
   T vx[n];
   for (int i = 0; i < n; ++i) vx[i] = T(point.quadratic_gradient[i]);
-  const int count = static_cast<int>(point.indices.size());
+  const int count = static_cast<int>(point.row.slot.size());
   for (int k = 0; k < count; ++k) {
     for (int i = 0; i < n; ++i) vx[i] += coefficients[k] * point.gradients[k * n + i];
   }
@@ -81,9 +339,11 @@ class SplineHjbFunctor {
       : point_(point), law_(law) {}
   template <typename T>
   bool operator()(T const* const* parameters, T* residual) const {
-    const int count = static_cast<int>(point_->indices.size());
-    T coefficients[2 * (1 << (2 * n))];
-    for (int k = 0; k < count; ++k) coefficients[k] = parameters[k][0];
+    const SplineRow& row = point_->row;
+    T coefficients[1 << (2 * n)];
+    for (size_t k = 0; k < row.slot.size(); ++k) {
+      coefficients[k] = parameters[row.slot[k]][row.offset[k]];
+    }
     T u[m];
     residual[0] = SplineHjbResidual(*point_, *law_, coefficients, u);
     using std::isfinite;
@@ -101,30 +361,33 @@ class SplineHjbFunctor {
 template <int n, int m>
 class SplineHjbCostFunction final : public ceres::CostFunction {
  public:
-  SplineHjbCostFunction(const SplinePoint<n, m>* point, const ControlLaw<m>* law)
-      : point_(point), law_(law) {
+  SplineHjbCostFunction(const SplinePoint<n, m>* point, const ControlLaw<m>* law,
+                        const SplineBlocks* layout)
+      : point_(point), law_(law), layout_(layout) {
     set_num_residuals(1);
-    mutable_parameter_block_sizes()->assign(point->indices.size(), 1);
+    *mutable_parameter_block_sizes() = point->row.Sizes(*layout);
   }
   bool Evaluate(double const* const* parameters, double* residuals,
                 double** jacobians) const override {
-    const int count = static_cast<int>(point_->indices.size());
-    double coefficients[2 * (1 << (2 * n))];
-    for (int k = 0; k < count; ++k) coefficients[k] = parameters[k][0];
+    const SplineRow& row = point_->row;
+    const int count = static_cast<int>(row.slot.size());
+    double coefficients[1 << (2 * n)];
+    for (int k = 0; k < count; ++k) coefficients[k] = parameters[row.slot[k]][row.offset[k]];
     double u[m];
     residuals[0] = SplineHjbResidual(*point_, *law_, coefficients, u);
     if (!std::isfinite(residuals[0])) return false;
-    if (jacobians == nullptr) return true;
+    if (!row.ClearJacobians(layout_, jacobians)) return true;
     double velocity[n];
     for (int i = 0; i < n; ++i) {
       velocity[i] = point_->drift[i];
       for (int k = 0; k < m; ++k) velocity[i] += point_->input[i * m + k] * u[k];
     }
     for (int k = 0; k < count; ++k) {
-      if (jacobians[k] == nullptr) continue;
+      double* jacobian = jacobians[row.slot[k]];
+      if (jacobian == nullptr) continue;
       double d = 0;
       for (int i = 0; i < n; ++i) d += velocity[i] * point_->gradients[k * n + i];
-      jacobians[k][0] = point_->weight * d;
+      jacobian[row.offset[k]] = point_->weight * d;
     }
     return true;
   }
@@ -132,62 +395,95 @@ class SplineHjbCostFunction final : public ceres::CostFunction {
  private:
   const SplinePoint<n, m>* point_;
   const ControlLaw<m>* law_;
+  const SplineBlocks* layout_;
 };
 
 // phi(x) . c - target at one point: the spline's V fitted to given values (ProjectValue).
 class SplineValueResidual final : public ceres::CostFunction {
  public:
-  SplineValueResidual(std::vector<double> values, double target)
-      : values_(std::move(values)), target_(target) {
+  SplineValueResidual(SplineRow row, std::vector<double> values, double target,
+                      const SplineBlocks* layout)
+      : row_(std::move(row)), values_(std::move(values)), target_(target), layout_(layout) {
     set_num_residuals(1);
-    mutable_parameter_block_sizes()->assign(values_.size(), 1);
+    *mutable_parameter_block_sizes() = row_.Sizes(*layout);
   }
   bool Evaluate(double const* const* parameters, double* residuals,
                 double** jacobians) const override {
+    const bool jacobian = row_.ClearJacobians(layout_, jacobians);
     residuals[0] = -target_;
     for (size_t k = 0; k < values_.size(); ++k) {
-      residuals[0] += values_[k] * parameters[k][0];
-      if (jacobians != nullptr && jacobians[k] != nullptr) jacobians[k][0] = values_[k];
+      residuals[0] += values_[k] * parameters[row_.slot[k]][row_.offset[k]];
+      if (jacobian && jacobians[row_.slot[k]] != nullptr) {
+        jacobians[row_.slot[k]][row_.offset[k]] = values_[k];
+      }
     }
     return true;
   }
 
  private:
+  SplineRow row_;
   std::vector<double> values_;
   double target_;
+  const SplineBlocks* layout_;
 };
 
+// Puts block 0, where the problem has it, on the origin constraint's null space.
+inline void SetOriginManifold(const SplineBlocks& layout, double* places,
+                              ceres::Problem* problem) {
+  if (problem->HasParameterBlock(places)) {
+    problem->SetManifold(places, new SplineOriginManifold(layout.null_space));
+  }
+}
+
 // Sets *model's coefficients (its grid and quadratic part kept) to the least-squares fit of
-// source's V at points: the start of a solve on a grown grid from the last one's V, which is far
-// closer than the LQR value where the limits act. A linear problem: one Gauss-Newton step, by
-// Ceres' sparse normal Cholesky.
-inline bool ProjectValue(const ValueModel& source, const PointMatrix& points, int num_threads,
-                         ValueModel* model, std::string* error) {
+// source's V at points, on the origin constraint's null space: the start of a solve on a grown
+// grid from the last one's V, which is far closer than the LQR value where the limits act. A
+// spline source is taken inside its own grid only, where it was trained; beyond it its boundary
+// cells' cubics grow without bound, and the fit takes the LQR value there instead. A linear
+// problem: one Gauss-Newton step, by Ceres' sparse normal Cholesky.
+inline bool ProjectValue(const ValueModel& source, const PointMatrix& points,
+                         const SplineBlocks& layout, int num_threads, ValueModel* model,
+                         std::string* error) {
+  std::vector<double> places(model->num_hidden(), 0.0);
   ceres::Problem problem;
-  double* beta = model->mutable_beta()->data();
   std::vector<int> indices;
-  std::vector<double> values, gradients;
-  std::vector<double*> blocks;
+  std::vector<double> values;
   for (int p = 0; p < points.rows(); ++p) {
     const double* x = points.row(p).data();
-    model->SparseFeatures(x, &indices, &values, &gradients);
+    indices.clear();
+    values.clear();
+    model->grid().ForEachLocal(x, x, [&](int index, double value, const double*) {
+      indices.push_back(index);
+      values.push_back(value);
+    });
     const Eigen::Map<const Eigen::VectorXd> state(x, points.cols());
-    const double target = source.Value(x) - state.dot(model->quadratic() * state);
+    const bool trained = !source.is_spline() ||
+                         ((state.array() >= source.grid().lower().array()).all() &&
+                          (state.array() <= source.grid().upper().array()).all());
+    const double target =
+        trained ? source.Value(x) - state.dot(model->quadratic() * state) : 0.0;
     if (!std::isfinite(target)) {
       *error = "the initial model's V is not finite at a collocation point";
       return false;
     }
-    blocks.clear();
-    for (int index : indices) blocks.push_back(beta + index);
-    problem.AddResidualBlock(new SplineValueResidual(values, target), nullptr, blocks);
+    SplineRow row;
+    row.Locate(layout, indices);
+    const std::vector<double*> blocks = row.Pointers(layout, places.data());
+    problem.AddResidualBlock(new SplineValueResidual(std::move(row), values, target, &layout),
+                             nullptr, blocks);
   }
+  SetOriginManifold(layout, places.data(), &problem);
   ceres::Solver::Options options;
   options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  UseDissectionOrdering(model->grid(), layout, places.data(), problem, &options);
+  // Undamped: the first step is the least-squares solution.
+  options.initial_trust_region_radius = 1e16;
   options.max_num_iterations = 2;
   options.num_threads = num_threads;
   options.logging_type = ceres::SILENT;
   ceres::Solver::Summary summary;
   ceres::Solve(options, &problem, &summary);
+  FromPlaces(layout, places, model->mutable_beta());
   if (!summary.IsSolutionUsable() || !model->beta().allFinite()) {
     *error = "projecting the initial model onto the spline grid: " + summary.message;
     return false;
@@ -195,14 +491,21 @@ inline bool ProjectValue(const ValueModel& source, const PointMatrix& points, in
   return true;
 }
 
-// sqrt(lambda) c_k: one coefficient's share of the paper's lambda ||beta||^2.
-class CoefficientPrior final : public ceres::SizedCostFunction<1, 1> {
+// sqrt(lambda) c: one block's share of the paper's lambda ||beta||^2.
+class BlockPrior final : public ceres::CostFunction {
  public:
-  explicit CoefficientPrior(double scale) : scale_(scale) {}
+  BlockPrior(double scale, int size) : scale_(scale) {
+    set_num_residuals(size);
+    mutable_parameter_block_sizes()->assign(1, size);
+  }
   bool Evaluate(double const* const* parameters, double* residuals,
                 double** jacobians) const override {
-    residuals[0] = scale_ * parameters[0][0];
-    if (jacobians != nullptr && jacobians[0] != nullptr) jacobians[0][0] = scale_;
+    const int size = num_residuals();
+    for (int k = 0; k < size; ++k) residuals[k] = scale_ * parameters[0][k];
+    if (jacobians != nullptr && jacobians[0] != nullptr) {
+      std::fill(jacobians[0], jacobians[0] + size * size, 0.0);
+      for (int k = 0; k < size; ++k) jacobians[0][k * size + k] = scale_;
+    }
     return true;
   }
 
