@@ -27,6 +27,7 @@
 #include <cmath>
 #include <cstdint>
 #include <iomanip>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <sstream>
@@ -510,12 +511,27 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
     all << points, cells;
     const int count = static_cast<int>(all.rows());
     summary->num_points = count;
-    if (initial != nullptr && !start_as_is &&
-        !ProjectValue(*initial, all, layout, options.ceres.num_threads, model,
-                      &summary->message)) {
-      return false;
+    // The starts to choose from (ProjectValue): on the same grid, initial's V itself; on
+    // another, its V fitted with damping, and for a spline, also the same fit with the LQR value
+    // beyond its own grid.
+    std::vector<Eigen::VectorXd> starts;
+    if (initial != nullptr && !start_as_is) {
+      std::vector<std::pair<bool, bool>> fits;  // (extrapolate, exact)
+      if (same_grid) {
+        fits = {{true, true}};
+      } else if (initial->is_spline()) {
+        fits = {{true, false}, {false, false}};
+      } else {
+        fits = {{true, false}};
+      }
+      for (const auto& [extrapolate, exact] : fits) {
+        if (!ProjectValue(*initial, all, layout, extrapolate, exact, options.ceres.num_threads,
+                          model, &summary->message)) {
+          return false;
+        }
+        starts.push_back(model->beta());
+      }
     }
-
     std::vector<SplinePoint<n, m>> data(count);
     double mean_r = 0;
     std::vector<int> indices;
@@ -565,6 +581,31 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
       ceres_problem.AddResidualBlock(cost, nullptr, d.row.Pointers(layout, places.data()));
     }
     SetOriginManifold(layout, places.data(), &ceres_problem);
+    // The start of lower cost: the solve's own measure of which guess beyond the last grid is
+    // closer.
+    double start_cost = std::numeric_limits<double>::infinity();
+    for (const Eigen::VectorXd& start : starts) {
+      const std::vector<double> candidate = ToPlaces(layout, start);
+      std::copy(candidate.begin(), candidate.end(), places.begin());
+      double cost = 0;
+      const bool evaluated = ceres_problem.Evaluate(ceres::Problem::EvaluateOptions(), &cost,
+                                                    nullptr, nullptr, nullptr);
+      VLOG(1) << "spline start " << &start - starts.data() << ": cost "
+              << (evaluated ? cost : std::numeric_limits<double>::quiet_NaN());
+      if (evaluated && cost < start_cost) {
+        start_cost = cost;
+        *model->mutable_beta() = start;
+      }
+    }
+    if (!starts.empty()) {
+      if (!std::isfinite(start_cost)) {
+        summary->message =
+            "the initial model's V fitted onto the spline grid gives no finite HJB residual";
+        return false;
+      }
+      const std::vector<double> chosen = ToPlaces(layout, model->beta());
+      std::copy(chosen.begin(), chosen.end(), places.begin());
+    }
     if (options.regularization > 0) {
       const double scale = std::sqrt(options.regularization);
       for (size_t b = 0; b < layout.start.size(); ++b) {

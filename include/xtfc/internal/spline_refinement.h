@@ -437,13 +437,16 @@ inline void SetOriginManifold(const SplineBlocks& layout, double* places,
 
 // Sets *model's coefficients (its grid and quadratic part kept) to the least-squares fit of
 // source's V at points, on the origin constraint's null space: the start of a solve on a grown
-// grid from the last one's V, which is far closer than the LQR value where the limits act. A
-// spline source is taken inside its own grid only, where it was trained; beyond it its boundary
-// cells' cubics grow without bound, and the fit takes the LQR value there instead. A linear
-// problem: one Gauss-Newton step, by Ceres' sparse normal Cholesky.
+// grid from the last one's V, which is far closer than the LQR value where the limits act.
+// Unless extrapolate, a spline source is taken inside its own grid only, where it was trained,
+// and the LQR value beyond it: there its boundary cells' cubics carry on, which near the grid is
+// a fair guess and far from it can grow without bound. A linear problem, by Ceres' sparse
+// normal Cholesky: two Levenberg-Marquardt steps, damped unless exact (from Ceres' default
+// radius), so that coefficients few points pin stay near zero, the LQR value; exact, the first
+// step is the least-squares solution.
 inline bool ProjectValue(const ValueModel& source, const PointMatrix& points,
-                         const SplineBlocks& layout, int num_threads, ValueModel* model,
-                         std::string* error) {
+                         const SplineBlocks& layout, bool extrapolate, bool exact,
+                         int num_threads, ValueModel* model, std::string* error) {
   std::vector<double> places(model->num_hidden(), 0.0);
   ceres::Problem problem;
   std::vector<int> indices;
@@ -457,7 +460,7 @@ inline bool ProjectValue(const ValueModel& source, const PointMatrix& points,
       values.push_back(value);
     });
     const Eigen::Map<const Eigen::VectorXd> state(x, points.cols());
-    const bool trained = !source.is_spline() ||
+    const bool trained = extrapolate || !source.is_spline() ||
                          ((state.array() >= source.grid().lower().array()).all() &&
                           (state.array() <= source.grid().upper().array()).all());
     const double target =
@@ -476,8 +479,7 @@ inline bool ProjectValue(const ValueModel& source, const PointMatrix& points,
   ceres::Solver::Options options;
   options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
   UseDissectionOrdering(model->grid(), layout, places.data(), problem, &options);
-  // Undamped: the first step is the least-squares solution.
-  options.initial_trust_region_radius = 1e16;
+  if (exact) options.initial_trust_region_radius = 1e16;
   options.max_num_iterations = 2;
   options.num_threads = num_threads;
   options.logging_type = ceres::SILENT;
