@@ -357,6 +357,41 @@ TEST(SplineSolve, StartOffTheNullSpaceKeepsItsValue) {
   }
 }
 
+// On a grown grid the solve starts from the last V's fit, unless the LQR value costs less than
+// kLqrStartShare of it: a trained start is kept, a wild one is not.
+TEST(SplineSolve, GrownGridStartsFromTheFitOrTheLqrValue) {
+  Pendulum problem;
+  problem.control_limits.type = ControlLimitType::kClip;
+  problem.control_limits.lower << -8.0;
+  problem.control_limits.upper << 8.0;
+  SolverOptions options;
+  options.model.basis = Basis::kSpline;
+  options.model.spline_spacing = 0.25;
+  options.region.type = TrainingRegion::kDomain;
+  ValueModel trained;
+  SolverSummary summary;
+  ASSERT_TRUE(Solve(problem, options, &trained, &summary)) << summary.message;
+  // A larger box: the grid grows, and the last grid's V is extrapolated beyond it.
+  const Eigen::Vector2d lower = 1.3 * problem.domain.lower, upper = 1.3 * problem.domain.upper;
+  const PointMatrix points = SamplePoints(Sampling::kHalton, lower, upper, 300, 2);
+  options.ceres.max_num_iterations = 0;
+  auto start_cost = [&](const ValueModel* initial) {
+    ValueModel model;
+    SolverSummary s;
+    EXPECT_TRUE(SolveOnPoints(problem, options, points, lower, upper, &model, &s, initial))
+        << s.message;
+    EXPECT_FALSE(model.grid() == trained.grid());
+    return s.initial_cost;
+  };
+  const double lqr = start_cost(nullptr);
+  const double fitted = start_cost(&trained);
+  EXPECT_NE(fitted, lqr);
+  EXPECT_LT(fitted, lqr / internal::kLqrStartShare);
+  ValueModel wild = trained;
+  *wild.mutable_beta() *= 1e3;
+  EXPECT_EQ(start_cost(&wild), lqr);
+}
+
 // Three states, where V is not the LQR value (Q R not a multiple of I): the solve on its blocks,
 // the origin's on the null space and the elimination by nested dissection, against the
 // optimiser at starts whose optimal trajectories stay in the domain.

@@ -512,7 +512,7 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
     const int count = static_cast<int>(all.rows());
     summary->num_points = count;
     // The starts to choose from (ProjectValue): on the same grid, initial's V itself; on
-    // another, its V fitted with damping, and for a spline, also the same fit with the LQR value
+    // another, its V fitted with damping, and for a spline also the same fit with the LQR value
     // beyond its own grid.
     std::vector<Eigen::VectorXd> starts;
     if (initial != nullptr && !start_as_is) {
@@ -581,23 +581,39 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
       ceres_problem.AddResidualBlock(cost, nullptr, d.row.Pointers(layout, places.data()));
     }
     SetOriginManifold(layout, places.data(), &ceres_problem);
-    // The start of lower cost: the solve's own measure of which guess beyond the last grid is
-    // closer.
-    double start_cost = std::numeric_limits<double>::infinity();
-    for (const Eigen::VectorXd& start : starts) {
-      const std::vector<double> candidate = ToPlaces(layout, start);
+    // The fit of lower cost, the solve's own measure of which guess beyond the last grid is
+    // closer; and on a new grid the LQR value (beta = 0, the first solve's start) instead where
+    // it costs less than kLqrStartShare of that. A somewhat lower cost does not make a better
+    // start: where the limits act, the last V's fit holds what the first solve learnt, and from
+    // the LQR value the solve can end farther from the optimum (README, "The spline basis").
+    auto evaluate = [&](const Eigen::VectorXd& beta, int number) {
+      const std::vector<double> candidate = ToPlaces(layout, beta);
       std::copy(candidate.begin(), candidate.end(), places.begin());
       double cost = 0;
-      const bool evaluated = ceres_problem.Evaluate(ceres::Problem::EvaluateOptions(), &cost,
-                                                    nullptr, nullptr, nullptr);
-      VLOG(1) << "spline start " << &start - starts.data() << ": cost "
-              << (evaluated ? cost : std::numeric_limits<double>::quiet_NaN());
-      if (evaluated && cost < start_cost) {
-        start_cost = cost;
-        *model->mutable_beta() = start;
+      if (!ceres_problem.Evaluate(ceres::Problem::EvaluateOptions(), &cost, nullptr, nullptr,
+                                  nullptr)) {
+        cost = std::numeric_limits<double>::infinity();
       }
-    }
+      VLOG(1) << "spline start " << number << ": cost " << cost;
+      return cost;
+    };
     if (!starts.empty()) {
+      double start_cost = std::numeric_limits<double>::infinity();
+      for (size_t k = 0; k < starts.size(); ++k) {
+        const double cost = evaluate(starts[k], static_cast<int>(k) + 1);
+        if (cost < start_cost) {
+          start_cost = cost;
+          *model->mutable_beta() = starts[k];
+        }
+      }
+      if (!same_grid) {
+        const Eigen::VectorXd lqr_value = Eigen::VectorXd::Zero(model->num_hidden());
+        const double cost = evaluate(lqr_value, 0);
+        if (cost < kLqrStartShare * start_cost) {
+          start_cost = cost;
+          *model->mutable_beta() = lqr_value;
+        }
+      }
       if (!std::isfinite(start_cost)) {
         summary->message =
             "the initial model's V fitted onto the spline grid gives no finite HJB residual";

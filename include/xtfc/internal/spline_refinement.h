@@ -58,6 +58,9 @@ inline bool IsIterative(ceres::LinearSolverType type) {
 
 // Coefficients per block along the last axis, away from the origin's block.
 constexpr int kSplineRun = 4;
+// A solve on a grown grid starts from the LQR value rather than the last V's fit where that
+// costs less than this share of the fit's HJB cost (SolveSplineOnPoints).
+constexpr double kLqrStartShare = 0.1;
 
 // The solve's parameter blocks over a grid's coefficients, and their storage: each block is
 // contiguous in a vector of "places" (ToPlaces, FromPlaces), block 0 the origin's.
