@@ -30,7 +30,7 @@ namespace xtfc {
 
 // 4^n coefficients per point: 256 at four states.
 constexpr int kMaxSplineStates = 4;
-// A grid's largest number of coefficients: each is a Ceres parameter block.
+// A grid's largest number of coefficients, each a column of the spline solve's sparse problem.
 constexpr double kMaxSplineCoefficients = 2e6;
 
 class SplineGrid {

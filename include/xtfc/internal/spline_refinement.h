@@ -440,7 +440,7 @@ inline void SetOriginManifold(const SplineBlocks& layout, double* places,
 
 // Sets *model's coefficients (its grid and quadratic part kept) to the least-squares fit of
 // source's V at points, on the origin constraint's null space: the start of a solve on a grown
-// grid from the last one's V, which is far closer than the LQR value where the limits act.
+// grid from the last one's V, which where the limits act is usually closer than the LQR value.
 // Unless extrapolate, a spline source is taken inside its own grid only, where it was trained,
 // and the LQR value beyond it: there its boundary cells' cubics carry on, which near the grid is
 // a fair guess and far from it can grow without bound. A linear problem, by Ceres' sparse
