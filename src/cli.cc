@@ -156,6 +156,13 @@ DEFINE_int32(region_starts, kDefaults.region.starts,
              "and 16 per state).");
 DEFINE_double(region_point_share, kDefaults.region.point_share,
               "Collocation points added around those states, as a share of --num_points.");
+DEFINE_bool(region_lqr_runs, kDefaults.region.lqr_runs,
+            "The limited LQR controller's closed loops from the same starts add the states "
+            "they visit outside the region too, where they come home at a cost within "
+            "--region_lqr_run_gap of V(x0).");
+DEFINE_double(region_lqr_run_gap, kDefaults.region.lqr_run_gap,
+              "With --region_lqr_runs: the largest relative excess of an LQR run's realised cost "
+              "over V(x0) at which its states count.");
 // Step 3, the rollout fit.
 DEFINE_int32(rollout_starts, kDefaults.rollouts.starts,
              "Closed-loop starts spread over the domain whose realised cost-to-go V is also "
@@ -1604,6 +1611,8 @@ bool OptionsFromFlags(int num_states, SolverOptions* options, std::string* error
   options->region.rounds = FLAGS_region_rounds;
   options->region.starts = FLAGS_region_starts;
   options->region.point_share = FLAGS_region_point_share;
+  options->region.lqr_runs = FLAGS_region_lqr_runs;
+  options->region.lqr_run_gap = FLAGS_region_lqr_run_gap;
   options->region.num_threads = FLAGS_region_threads;
   options->rollouts.starts = FLAGS_rollout_starts;
   options->rollouts.rounds = FLAGS_rollout_rounds;

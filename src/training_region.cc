@@ -16,6 +16,8 @@ bool TrainingRegionOptions::IsValid(std::string* error) const {
     out << "region_jitter must be in [0, 1], got " << jitter;
   } else if (!(max_growth > 1 && max_growth <= 100)) {
     out << "region_max_growth must be in (1, 100], got " << max_growth;
+  } else if (!(lqr_run_gap >= 0 && lqr_run_gap <= 100)) {
+    out << "region_lqr_run_gap must be in [0, 100], got " << lqr_run_gap;
   } else if (num_threads < 1 || num_threads > 1024) {
     out << "region_threads must be in [1, 1024], got " << num_threads;
   } else {

@@ -33,12 +33,23 @@ TEST(TrainingRegion, NothingAddedWhereTrajectoriesStayInside) {
   EXPECT_EQ(summary.training_lower, problem.domain.lower);
   EXPECT_EQ(summary.training_upper, problem.domain.upper);
   EXPECT_EQ(summary.region_diverged, 0);
+  TrainingRegionOptions options;
   const TrajectoryTube tube = SampleTrajectoryTube(problem, model, problem.domain.lower,
-                                                   problem.domain.upper, TrainingRegionOptions(),
-                                                   100, 1);
+                                                   problem.domain.upper, options, 100, 1);
   EXPECT_EQ(tube.states_outside, 0);
   EXPECT_EQ(tube.points.rows(), 0);
   EXPECT_GE(tube.trajectories, 4 + 32);  // the corners and 16 per state
+  // The LQR's closed loop leaves the box here, but far above V's cost (it is not optimal), so
+  // its runs add nothing at the default gap; at any gap they would.
+  options.lqr_runs = true;
+  EXPECT_EQ(SampleTrajectoryTube(problem, model, problem.domain.lower, problem.domain.upper,
+                                 options, 100, 1).states_outside, 0);
+  options.lqr_run_gap = 100;
+  const TrajectoryTube with_lqr = SampleTrajectoryTube(problem, model, problem.domain.lower,
+                                                       problem.domain.upper, options, 100, 1);
+  EXPECT_GT(with_lqr.lqr_states_outside, 0);
+  EXPECT_EQ(with_lqr.states_outside, with_lqr.lqr_states_outside);
+  EXPECT_LE(with_lqr.max_gap, 1e-6);
 }
 
 // The torque-limited pendulum (tanh limit, the driver's settings) cannot stop before
@@ -90,6 +101,46 @@ TEST(TrainingRegion, GrowsAlongTrajectoriesThatLeave) {
   std::string error;
   EXPECT_FALSE(one.IsValid(&error));
   EXPECT_EQ(error, "region_threads must be in [1, 1024], got 0");
+}
+
+// The limited LQR's closed loop goes where a model's own does not. With V = 10 x^T P x (P the LQR
+// value) the model's closed loop heads straight home from the cube's boundary and stays in it,
+// while under Q = diag(1, 2, 3) the LQR's swings out of it (to x2 ~ 1.3 from the corner
+// (1, 1, -1)), at a cost far below this V. Only the LQR's runs add those states, only when asked,
+// and only where points are sampled; the gaps are the model's either way.
+TEST(TrainingRegion, LqrRunsAddWhereTheModelsLoopStaysInside) {
+  Detumbling problem;
+  problem.state_weight = Eigen::Vector3d(1, 2, 3);
+  const LqrResult lqr = SolveLqr(problem);
+  ASSERT_TRUE(lqr.success) << lqr.message;
+  ValueModelOptions model_options;
+  model_options.num_hidden = 4;
+  ValueModel model(model_options, Eigen::Vector3d::Ones());
+  model.mutable_beta()->setZero();
+  model.set_quadratic(10 * lqr.p);
+  TrainingRegionOptions options;
+  options.lqr_runs = false;
+  const Eigen::VectorXd lower = problem.domain.lower, upper = problem.domain.upper;
+  const TrajectoryTube alone = SampleTrajectoryTube(problem, model, lower, upper, options, 100, 1,
+                                                    nullptr, nullptr, &lqr);
+  EXPECT_EQ(alone.states_outside, 0);
+  EXPECT_EQ(alone.points.rows(), 0);
+  options.lqr_runs = true;
+  const TrajectoryTube with_lqr = SampleTrajectoryTube(problem, model, lower, upper, options, 100,
+                                                       1, nullptr, nullptr, &lqr);
+  EXPECT_GT(with_lqr.lqr_states_outside, 0);
+  EXPECT_EQ(with_lqr.states_outside, with_lqr.lqr_states_outside);
+  EXPECT_EQ(with_lqr.points.rows(), 100);
+  EXPECT_GT(with_lqr.upper[1], 1.25);
+  EXPECT_LT(with_lqr.upper[1], 1.45);
+  EXPECT_EQ(with_lqr.median_gap, alone.median_gap);
+  EXPECT_EQ(with_lqr.max_gap, alone.max_gap);
+  EXPECT_EQ(with_lqr.diverged + with_lqr.unsettled, alone.diverged + alone.unsettled);
+  // Without points to sample (the solver's checks of a round) the LQR's runs are not made.
+  const TrajectoryTube check = SampleTrajectoryTube(problem, model, lower, upper, options, 0, 1,
+                                                    nullptr, nullptr, &lqr);
+  EXPECT_EQ(check.states_outside, 0);
+  EXPECT_EQ(check.lqr_states_outside, 0);
 }
 
 // Under the hard (clipped) limit the domain's fit (200 features, lambda = 0) loses closed-loop
@@ -153,6 +204,10 @@ TEST(TrainingRegion, OptionsValidation) {
   o = TrainingRegionOptions();
   o.max_growth = 1;
   EXPECT_FALSE(o.IsValid(&error));
+  o = TrainingRegionOptions();
+  o.lqr_run_gap = -0.1;
+  EXPECT_FALSE(o.IsValid(&error));
+  EXPECT_NE(error.find("region_lqr_run_gap"), std::string::npos);
   TrainingRegion r;
   EXPECT_TRUE(StringToTrainingRegion("Trajectories", &r));
   EXPECT_EQ(r, TrainingRegion::kTrajectories);

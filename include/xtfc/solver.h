@@ -1006,6 +1006,8 @@ bool Solve(const Problem& problem, const SolverOptions& given, ValueModel* model
           SampleTrajectoryTube(problem, *model, domain_lower, domain_upper, options.region, 0,
                                options.sampling_seed, nullptr, nullptr, &lqr);
       const double grown_rms = Validate(problem, *model, domain_points).rms_residual;
+      VLOG(1) << "training region round " << round << ": " << tube.states_outside
+              << " states outside (" << tube.lqr_states_outside << " of the limited LQR's)";
       VLOG(1) << "training region round " << round << ": closed-loop |J - V| / V median "
               << tube.median_gap << " -> " << after.median_gap << ", max " << tube.max_gap
               << " -> " << after.max_gap << "; rms HJB residual on the domain " << domain_rms

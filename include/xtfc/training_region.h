@@ -64,6 +64,16 @@ struct TrainingRegionOptions {
   // A closed loop that leaves max_growth times the domain's half widths (around its centre) is
   // treated as diverged and adds nothing beyond that.
   double max_growth = 3;
+  // With lqr_runs, the limited LQR controller's closed loop from the same starts adds the states
+  // it visits outside the region too, where it comes home at a realised cost within lqr_run_gap
+  // of the model's V(x0). It does not depend on V: where V beyond the region is too high, the
+  // learned closed loop keeps away from there, and only another near-optimal controller's
+  // trajectories show that the optimal ones go there. A run that costs far more than V took
+  // another path (the clipped pendulum's LQR swings through several turns) and says nothing of
+  // the optimal one. Off by default: it fixes detumbling's spline closed loop and breaks the tanh
+  // pendulum's grown solve (README, "The training region").
+  bool lqr_runs = false;
+  double lqr_run_gap = 0.05;
   // Closed-loop runs simulated at once; the result does not depend on it.
   int num_threads = 2;
 
@@ -81,6 +91,9 @@ struct TrajectoryTube {
   double median_gap = 0;
   double max_gap = 0;
   int states_outside = 0;  // visited states (at the mesh nodes) outside the domain
+  // Of those, the limited LQR controller's (TrainingRegionOptions::lqr_runs; only where points
+  // are sampled, count > 0).
+  int lqr_states_outside = 0;
   PointMatrix points;      // the new collocation points (jittered visited states)
   Eigen::VectorXd lower;   // bounding box of the domain and every visited state
   Eigen::VectorXd upper;
@@ -102,6 +115,9 @@ PointMatrix JitterAround(const std::vector<double>& states, int num_states, int 
 //
 // The starts lie on the boundary of [lower, upper]; "outside" means outside [region_lower,
 // region_upper] (the same box unless given: the training box, to check that it covers them).
+// With count > 0 and options.lqr_runs the limited LQR's runs that come home, at a cost within
+// options.lqr_run_gap of V(x0), add their states outside too; the gaps and the runs lost are the
+// model's alone.
 template <typename Problem>
 TrajectoryTube SampleTrajectoryTube(const Problem& problem, const ValueModel& model,
                                     const Eigen::VectorXd& lower, const Eigen::VectorXd& upper,
@@ -130,10 +146,18 @@ TrajectoryTube SampleTrajectoryTube(const Problem& problem, const ValueModel& mo
   const Eigen::VectorXd half = 0.5 * (upper - lower);
   const int count_starts = static_cast<int>(starts.rows());
   std::vector<Trajectory> runs(count_starts);
+  std::string lqr_error;
+  const Controller lqr_control = count > 0 && options.lqr_runs
+                                     ? LqrController(problem, &lqr_error, &lqr)
+                                     : Controller();
+  std::vector<Trajectory> lqr_runs(lqr_control ? count_starts : 0);
   std::atomic<int> next{0};
   auto worker = [&]() {
     for (int s = next++; s < count_starts; s = next++) {
       runs[s] = SimulateOnMesh(problem, control, starts.row(s).data(), mesh, 2);
+      if (lqr_control) {
+        lqr_runs[s] = SimulateOnMesh(problem, lqr_control, starts.row(s).data(), mesh, 2);
+      }
     }
   };
   const int threads = std::max(1, std::min(options.num_threads, count_starts));
@@ -178,6 +202,36 @@ TrajectoryTube SampleTrajectoryTube(const Problem& problem, const ValueModel& mo
     tube.max_gap = *std::max_element(gaps.begin(), gaps.end());
     tube.median_gap = internal::Median(gaps);
   }
+  const size_t model_outside = outside.size();
+  for (int s = 0; s < static_cast<int>(lqr_runs.size()); ++s) {
+    const Trajectory& run = lqr_runs[s];
+    if (!run.completed) continue;
+    const Eigen::Map<const Eigen::Matrix<double, n, 1>> x0(starts.row(s).data());
+    const Eigen::Map<const Eigen::Matrix<double, n, 1>> end(run.final_state(n));
+    const double tail = end.dot(lqr.p * end);
+    if (tail > 1e-4 * x0.dot(lqr.p * x0)) continue;
+    const double v0 = model.Value(starts.row(s).data());
+    if (!(run.cost.back() + tail <= (1 + options.lqr_run_gap) * v0)) continue;
+    const size_t before = outside.size();
+    bool diverged = false;
+    for (size_t k = 0; k < run.t.size() && !diverged; ++k) {
+      const Eigen::Map<const Eigen::Matrix<double, n, 1>> x(&run.x[k * n]);
+      diverged = ((x - centre).cwiseAbs().array() > options.max_growth * half.array()).any();
+      if (((x - box_lower).array() < 0).any() || ((x - box_upper).array() > 0).any()) {
+        outside.insert(outside.end(), x.data(), x.data() + n);
+      }
+    }
+    if (diverged) {
+      outside.resize(before);
+      continue;
+    }
+    for (size_t k = before; k < outside.size(); k += n) {
+      const Eigen::Map<const Eigen::VectorXd> x(&outside[k], n);
+      tube.lower = tube.lower.cwiseMin(x);
+      tube.upper = tube.upper.cwiseMax(x);
+    }
+  }
+  tube.lqr_states_outside = static_cast<int>((outside.size() - model_outside) / n);
   tube.states_outside = static_cast<int>(outside.size() / n);
   if (tube.states_outside > 0 && count > 0) {
     tube.points = internal::JitterAround(outside, n, count, tube.upper - tube.lower,
