@@ -40,7 +40,7 @@ TEST(TrainingRegion, NothingAddedWhereTrajectoriesStayInside) {
   EXPECT_EQ(tube.points.rows(), 0);
   EXPECT_GE(tube.trajectories, 4 + 32);  // the corners and 16 per state
   // The LQR's closed loop leaves the box here, but far above V's cost (it is not optimal), so
-  // its runs add nothing at the default gap; at any gap they would.
+  // its runs add nothing at the default gap; at a gap of 100 they do.
   options.lqr_runs = true;
   EXPECT_EQ(SampleTrajectoryTube(problem, model, problem.domain.lower, problem.domain.upper,
                                  options, 100, 1).states_outside, 0);
