@@ -776,6 +776,7 @@ std::string SummaryJson(const RunRecord& r) {
                       : r.options.ceres.max_num_iterations > 0 ? "converged_before_refinement"
                                                                : "no_refinement"},
       {"outcome", SolveOutcomeToString(s.outcome)},
+      {"spline_start", SplineStartToString(s.spline_start)},
       {"policy_iteration_rejected", s.policy_iteration_rejected},
       {"message", s.ceres.message},
       {"refinement_note", s.refinement_note},
@@ -2087,7 +2088,8 @@ int Report(const RunRecord& r) {
     out << "xtfc " << r.problem << ": spline basis, " << s.num_hidden << " coefficients (cells";
     for (int i = 0; i < cells.size(); ++i) out << (i > 0 ? " x " : " ") << cells[i];
     out << ", spacing " << o.model.spline_spacing << "), " << s.num_points << " points\n";
-    out << "  set-up (LQR start) " << s.warm_start_seconds << " s\n";
+    out << "  set-up             " << s.warm_start_seconds << " s, from "
+        << SplineStartToString(s.spline_start) << "\n";
   } else {
     out << "xtfc " << r.problem << ": " << s.num_hidden << " neurons ("
         << ActivationToString(o.model.activation) << ", slope " << o.model.slope << ", "

@@ -62,10 +62,20 @@ const std::pair<const char*, SolveOutcome> kSolveOutcomes[] = {
     {"not_refined", SolveOutcome::kNotRefined},
 };
 
+const std::pair<const char*, SplineStart> kSplineStarts[] = {
+    {"none", SplineStart::kNone},
+    {"lqr_value", SplineStart::kLqrValue},
+    {"last_value", SplineStart::kLastValue},
+    {"last_value_inside", SplineStart::kLastValueInside},
+};
+
 }  // namespace
 
 const char* SolveOutcomeToString(SolveOutcome value) {
   return internal::NameOf(value, kSolveOutcomes);
+}
+const char* SplineStartToString(SplineStart value) {
+  return internal::NameOf(value, kSplineStarts);
 }
 
 bool StringToActivation(std::string value, Activation* out) {

@@ -189,6 +189,36 @@ TEST(TrainingRegion, KeptWhereTheWorstStartImprovesAndTheMedianAgreesAlready) {
   ASSERT_TRUE(Solve(problem, options, &model, &strict)) << strict.message;
   EXPECT_EQ(strict.region_rounds, 1);
   EXPECT_NE(strict.region_note.find("agreed less"), std::string::npos) << strict.region_note;
+  // The neurons start the grown solve from their warm start, not from a fit: nothing to retry.
+  EXPECT_EQ(strict.region_note.find("LQR value"), std::string::npos) << strict.region_note;
+  EXPECT_EQ(strict.spline_start, SplineStart::kNone);
+}
+
+// The clipped pendulum with Q = diag(5, 0.2) on a coarse spline (cells of 0.25 half widths), at
+// the driver's --seed=1: the grown solve from the last V's fit, the start of lower HJB cost
+// (10 against the LQR value's 112), widens the boundary's worst closed-loop gap, and the round
+// is rejected; solved again from the LQR value it narrows it, and that round is kept.
+TEST(TrainingRegion, ARoundRejectedFromTheLastVIsSolvedAgainFromTheLqrValue) {
+  Pendulum problem;  // clipped
+  problem.state_weight << 5, 0.2;
+  SolverOptions options;
+  options.model.basis = Basis::kSpline;
+  options.model.spline_spacing = 0.25;
+  options.model.origin_constraint = OriginConstraint::kValueGradientHessian;
+  options.num_points = 3000;
+  options.model.seed = DeriveSeed(1, 0);
+  options.sampling_seed = DeriveSeed(1, 1);
+  options.rollouts.starts = 0;
+  ValueModel model;
+  SolverSummary summary;
+  ASSERT_TRUE(Solve(problem, options, &model, &summary)) << summary.message;
+  EXPECT_EQ(summary.region_rounds, 2) << summary.region_note;
+  EXPECT_EQ(summary.spline_start, SplineStart::kLqrValue);
+  EXPECT_NE(summary.region_note.find("grown from the LQR value: from the last V's fit, "),
+            std::string::npos)
+      << summary.region_note;
+  EXPECT_GT(summary.training_upper[1], problem.domain.upper[1]);
+  EXPECT_LT(summary.region_max_gap, 0.02);
 }
 
 TEST(TrainingRegion, OptionsValidation) {

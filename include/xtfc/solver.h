@@ -174,6 +174,17 @@ enum class SolveOutcome {
 };
 const char* SolveOutcomeToString(SolveOutcome outcome);
 
+// Where a spline solve started (SolveOnPoints): its grid's beta = 0, the LQR value; the last V
+// fitted onto the grid, carried beyond its own grid by its boundary cells; or that V inside its
+// own grid with the LQR value beyond.
+enum class SplineStart {
+  kNone,  // not a spline solve
+  kLqrValue,
+  kLastValue,
+  kLastValueInside,
+};
+const char* SplineStartToString(SplineStart start);
+
 struct SolverSummary {
   bool success = false;
   SolveOutcome outcome = SolveOutcome::kFailed;
@@ -185,6 +196,7 @@ struct SolverSummary {
   int policy_iterations = 0;  // accepted policy-iteration steps
   bool policy_iteration_rejected = false;  // a step that did not lower the cost ended Step 1b
   int iterations = 0;         // Ceres iterations of Step 2 (0 when it was skipped)
+  SplineStart spline_start = SplineStart::kNone;
   bool refined = false;       // Step 2 ran (Solve skips it once the residual tolerance is met)
   bool whitened = false;      // Step 2 ran in whitened coordinates
   double whitening_floor = 0;  // the floor of that whitening (SolverOptions::whitening_floor)
@@ -221,7 +233,9 @@ struct SolverSummary {
   double region_median_gap = 0;  // |J - V| / V over those runs (training_region.h)
   double region_max_gap = 0;
   double region_seconds = 0;  // closed-loop simulation for the region (the solves not included)
-  std::string region_note;    // why the region stayed smaller than the closed loop's reach
+  // Why the region stayed smaller than the closed loop's reach, or why a round kept was solved
+  // again from the LQR value.
+  std::string region_note;
 
   // Step 3, the rollout fit (SolverOptions::rollouts); gaps are |J - V(x0)| / J over the runs.
   int rollout_fits = 0;          // fits kept
@@ -597,6 +611,7 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
       VLOG(1) << "spline start " << number << ": cost " << cost;
       return cost;
     };
+    summary->spline_start = initial == nullptr ? SplineStart::kLqrValue : SplineStart::kLastValue;
     if (!starts.empty()) {
       double start_cost = std::numeric_limits<double>::infinity();
       for (size_t k = 0; k < starts.size(); ++k) {
@@ -604,6 +619,7 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
         if (cost < start_cost) {
           start_cost = cost;
           *model->mutable_beta() = starts[k];
+          summary->spline_start = k == 0 ? SplineStart::kLastValue : SplineStart::kLastValueInside;
         }
       }
       if (!same_grid) {
@@ -612,6 +628,7 @@ bool SolveSplineOnPoints(const Problem& problem, const SolverOptions& options,
         if (cost < kLqrStartShare * start_cost) {
           start_cost = cost;
           *model->mutable_beta() = lqr_value;
+          summary->spline_start = SplineStart::kLqrValue;
         }
       }
       if (!std::isfinite(start_cost)) {
@@ -992,50 +1009,76 @@ bool Solve(const Problem& problem, const SolverOptions& given, ValueModel* model
       // A spline on the grown box starts from the last V (ProjectValue); the neurons keep their
       // draw, and start from the LQR warm start again.
       const ValueModel* start = previous.is_spline() ? &previous : nullptr;
-      if (!SolveOnPoints(problem, options, grown, domain_lower, domain_upper, model, summary,
-                         start, nullptr, &lqr)) {
-        // The spline's grid grows with the region and can outgrow its limits; the model of the
-        // domain stands.
-        if (!previous.is_spline()) return false;
-        const std::string why = summary->message;
-        restore(previous, previous_summary);
-        summary->region_note = "not grown: " + why;
-        break;
+      // The grown solve, judged. A spline's grown solve can end far from the optimum from the
+      // last V's fit, whose guess beyond the last grid may be poor, where it would have
+      // converged from the LQR value (the domain solve's own start): a rejected round that
+      // started from a fit is solved again from the LQR value before the region stops growing.
+      std::string why, retried;
+      double grown_rms = 0;
+      bool kept = false;
+      for (int attempt = 0; attempt < 2 && !kept; ++attempt) {
+        if (attempt == 1) {
+          if (summary->spline_start != SplineStart::kLastValue &&
+              summary->spline_start != SplineStart::kLastValueInside) {
+            break;
+          }
+          VLOG(1) << "training region round " << round << ": " << why
+                  << "; solving again from the LQR value";
+          retried = why;
+          restore(previous, previous_summary);
+          start = nullptr;
+        }
+        if (!SolveOnPoints(problem, options, grown, domain_lower, domain_upper, model, summary,
+                           start, nullptr, &lqr)) {
+          // The spline's grid grows with the region and can outgrow its limits; the model of
+          // the domain stands.
+          if (!previous.is_spline()) return false;
+          why = summary->message;
+          continue;
+        }
+        const TrajectoryTube after =
+            SampleTrajectoryTube(problem, *model, domain_lower, domain_upper, options.region, 0,
+                                 options.sampling_seed, nullptr, nullptr, &lqr);
+        grown_rms = Validate(problem, *model, domain_points).rms_residual;
+        VLOG(1) << "training region round " << round << ": " << tube.states_outside
+                << " states outside (" << tube.lqr_states_outside << " of the limited LQR's)";
+        VLOG(1) << "training region round " << round << ": closed-loop |J - V| / V median "
+                << tube.median_gap << " -> " << after.median_gap << ", max " << tube.max_gap
+                << " -> " << after.max_gap << "; rms HJB residual on the domain " << domain_rms
+                << " -> " << grown_rms;
+        // Kept only if the fit on the domain itself held, and V and its own closed loop agree
+        // better from the domain's boundary: fewer runs lost, or as many and a closer agreement
+        // at the worst start, no worse at the median. A region larger than the model can fit
+        // can improve the boundary's closed loop while V inside the domain, which is what the
+        // user asked for, gets far worse. A lost run outweighs any gap: its controller fails. A
+        // median below a tenth of --rollout_tolerance agrees already (the rollout fit's own
+        // rule), so there its drift, at the closed-loop integration's accuracy, does not
+        // outweigh the worst start.
+        const int lost_before = tube.diverged + tube.unsettled;
+        const int lost_after = after.diverged + after.unsettled;
+        const bool median_held = after.median_gap <= tube.median_gap ||
+                                 after.median_gap <= 0.1 * options.rollouts.tolerance;
+        const bool closer = lost_after < lost_before ||
+                            (lost_after == lost_before && median_held &&
+                             after.max_gap < tube.max_gap);
+        const bool held = grown_rms <= internal::kRegionResidualGrowth * domain_rms;
+        kept = closer && held;
+        if (!kept) {
+          why = held ? "with the closed loop's states outside the domain added, V and the closed "
+                       "loop's cost agreed less"
+                     : "with the closed loop's states outside the domain added, the HJB residual "
+                       "on the domain grew more than 10x";
+        }
       }
-      const TrajectoryTube after =
-          SampleTrajectoryTube(problem, *model, domain_lower, domain_upper, options.region, 0,
-                               options.sampling_seed, nullptr, nullptr, &lqr);
-      const double grown_rms = Validate(problem, *model, domain_points).rms_residual;
-      VLOG(1) << "training region round " << round << ": " << tube.states_outside
-              << " states outside (" << tube.lqr_states_outside << " of the limited LQR's)";
-      VLOG(1) << "training region round " << round << ": closed-loop |J - V| / V median "
-              << tube.median_gap << " -> " << after.median_gap << ", max " << tube.max_gap
-              << " -> " << after.max_gap << "; rms HJB residual on the domain " << domain_rms
-              << " -> " << grown_rms;
-      // Kept only if the fit on the domain itself held, and V and its own closed loop agree
-      // better from the domain's boundary: fewer runs lost, or as many and a closer agreement
-      // at the worst start, no worse at the median. A region larger than the model can fit can
-      // improve the boundary's closed loop while V inside the domain, which is what the user
-      // asked for, gets far worse. A lost run outweighs any gap: its controller fails. A median
-      // below a tenth of --rollout_tolerance agrees already (the rollout fit's own rule), so
-      // there its drift, at the closed-loop integration's accuracy, does not outweigh the worst
-      // start.
-      const int lost_before = tube.diverged + tube.unsettled;
-      const int lost_after = after.diverged + after.unsettled;
-      const bool median_held = after.median_gap <= tube.median_gap ||
-                               after.median_gap <= 0.1 * options.rollouts.tolerance;
-      const bool closer = lost_after < lost_before ||
-                          (lost_after == lost_before && median_held &&
-                           after.max_gap < tube.max_gap);
-      if (!(closer && grown_rms <= internal::kRegionResidualGrowth * domain_rms)) {
+      if (!kept) {
         restore(previous, previous_summary);
         summary->region_note =
-            grown_rms <= internal::kRegionResidualGrowth * domain_rms
-                ? "not grown: with the closed loop's states outside the domain added, V and the "
-                  "closed loop's cost agreed less"
-                : "not grown: with the closed loop's states outside the domain added, the HJB "
-                  "residual on the domain grew more than 10x";
+            "not grown" + std::string(retried.empty() ? "" : " (from the LQR value too)") + ": " +
+            why;
         break;
+      }
+      if (!retried.empty()) {
+        summary->region_note = "grown from the LQR value: from the last V's fit, " + retried;
       }
       points = grown;
       domain_rms = grown_rms;
