@@ -94,7 +94,18 @@ struct Detumbling {
   // The solver settings xtfc_detumbling starts from (flag, value); the command line overrides
   // them.
   std::vector<std::pair<std::string, std::string>> DriverDefaults() const {
+    double k;
+    const bool closed_form = ExactGain(&k);
     return {
+        // Without a closed form (Q R not a multiple of I, or a torque limit) V is not the LQR
+        // value: against the verifier the spline at cells of 0.15 half widths, its region also
+        // grown along the limited LQR's closed loops, was 2-8x closer to the optimum than the
+        // neurons at the median, and its closed loop closer under the torque limit (README,
+        // "The spline basis"). Where V is the LQR value the neurons hold it with beta = 0.
+        // The neurons' settings below stand for --basis=neurons.
+        {"basis", closed_form ? "neurons" : "spline"},
+        {"spline_spacing", "0.15"},
+        {"region_lqr_runs", closed_form ? "false" : "true"},
         // Body rates decay with time constant ~J / k ~ 20 s: 200 s brings |x| from 1.7 below
         // 1e-3.
         {"horizon", "200"},

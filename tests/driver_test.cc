@@ -537,11 +537,13 @@ TEST_F(DriverTest, DetumblingAccuracyAndClosedLoop) {
   // region round removes those losses, so it is kept although the median gap grows (the
   // training-region rule). The fit stays loose (HJB rms ~8% of r at the kinks of the clip), and
   // from a few starts its closed loop, converging from every one, costs a little more than the
-  // limited LQR's: the driver says both and exits 5. (At the driver's earlier size, where the
-  // rule was measured; its defaults take 5x longer.)
+  // limited LQR's: the driver says both and exits 5. (The neurons at the driver's earlier size,
+  // where the rule was measured, without the LQR's runs; its defaults, the spline, take 5x
+  // longer.)
   r = Run(XTFC_DETUMBLING,
-          "--u_max=0.5 --num_hidden=300 --num_points=2000 --weight_scale=0.5 "
-          "--residual_weighting=uniform --output_dir=" + (dir_ / "limited").string());
+          "--u_max=0.5 --basis=neurons --region_lqr_runs=false --num_hidden=300 "
+          "--num_points=2000 --weight_scale=0.5 --residual_weighting=uniform --output_dir=" +
+              (dir_ / "limited").string());
   ASSERT_EQ(r.code, 5) << r.err;
   EXPECT_NE(r.err.find("verdict: loose fit"), std::string::npos) << r.err;
   EXPECT_NE(r.err.find("verdict: the learned closed loop does worse than the limited LQR"),
@@ -1348,6 +1350,31 @@ TEST_F(DriverTest, DriverDefaultsFollowTheProblem) {
   EXPECT_EQ(integrator.code, 0);
   EXPECT_EQ(integrator.out.find("-mass "), std::string::npos);
   EXPECT_NE(integrator.out.find("-state_weight "), std::string::npos);
+}
+
+// Detumbling's basis follows its closed form: the neurons where V is the LQR value (Q R = k^2 I,
+// no limit), else the spline at cells of 0.15 with the limited LQR's runs in the region.
+TEST_F(DriverTest, DetumblingDefaultsFollowTheClosedForm) {
+  const std::string small = " --num_points=200 --max_num_iterations=1 --training_region=domain "
+                            "--mc_trajectories=0";
+  const struct {
+    std::string args;
+    const char* basis;
+    bool lqr_runs;
+  } cases[] = {{"", "neurons", false},
+               {"--q_diag=1,2,3", "spline", true},
+               {"--u_max=0.5", "spline", true},
+               {"--u_max=0.5 --basis=neurons --region_lqr_runs=false", "neurons", false}};
+  int i = 0;
+  for (const auto& c : cases) {
+    const fs::path out = dir_ / std::to_string(i++);
+    Run(XTFC_DETUMBLING, c.args + small + " --output_dir=" + out.string());
+    ASSERT_TRUE(fs::exists(out / "summary.json")) << c.args;
+    const nlohmann::json j = Summary(out);
+    EXPECT_EQ(j["solver"]["basis"], c.basis) << c.args;
+    EXPECT_EQ(j["settings"]["region_lqr_runs"].get<bool>(), c.lqr_runs) << c.args;
+    EXPECT_EQ(j["settings"]["spline_spacing"].get<double>(), 0.15) << c.args;
+  }
 }
 
 // xtfc_bench on a problem it does not know: a driver built on cli::Main (the chain is written as
