@@ -93,6 +93,26 @@ Trajectory IntegrateAdaptive(int n, int m, const ClosedLoopRate& rate, const Con
 Trajectory IntegrateOnMesh(int n, int m, const ClosedLoopRate& rate, const Controller& controller,
                            const double* x0, const std::vector<double>& t, int substeps,
                            double bound);
+
+// u = -K x, limited like the problem's controls (LqrController); a type of its own where a
+// closed loop is templated on its controller.
+template <int n, int m>
+struct LimitedLqr {
+  Eigen::MatrixXd k;
+  ControlLimits<m> limits;
+  void operator()(const double* x, double* u) const {
+    for (int c = 0; c < m; ++c) {
+      double v = 0;
+      for (int i = 0; i < n; ++i) v -= k(c, i) * x[i];
+      if (limits.type == ControlLimitType::kClip) {
+        v = std::min(std::max(v, limits.lower[c]), limits.upper[c]);
+      } else if (limits.type == ControlLimitType::kTanh) {
+        v = limits.upper[c] * std::tanh(v / limits.upper[c]);
+      }
+      u[c] = v;
+    }
+  }
+};
 }  // namespace internal
 
 template <typename Problem>
@@ -147,20 +167,7 @@ Controller LqrController(const Problem& problem, std::string* error,
     *error = lqr.message;
     return Controller();
   }
-  const Eigen::MatrixXd k = lqr.k;
-  const ControlLimits<m> limits = GetControlLimits(problem);
-  return [k, limits](const double* x, double* u) {
-    for (int c = 0; c < m; ++c) {
-      double v = 0;
-      for (int i = 0; i < n; ++i) v -= k(c, i) * x[i];
-      if (limits.type == ControlLimitType::kClip) {
-        v = std::min(std::max(v, limits.lower[c]), limits.upper[c]);
-      } else if (limits.type == ControlLimitType::kTanh) {
-        v = limits.upper[c] * std::tanh(v / limits.upper[c]);
-      }
-      u[c] = v;
-    }
-  };
+  return internal::LimitedLqr<n, m>{lqr.k, GetControlLimits(problem)};
 }
 
 // The exact optimal policy, where the problem knows it (empty Controller otherwise).

@@ -242,25 +242,6 @@ inline TrajectoryGuess GuessFrom(const Trajectory& run) {
   return TrajectoryGuess{run.t, run.x, run.u};
 }
 
-// The LQR law u = -K x, limited like the problem's controls (simulation.h's LqrController).
-template <int n, int m>
-struct LimitedLqr {
-  Eigen::MatrixXd k;
-  ControlLimits<m> limits;
-  void operator()(const double* x, double* u) const {
-    for (int c = 0; c < m; ++c) {
-      double v = 0;
-      for (int i = 0; i < n; ++i) v -= k(c, i) * x[i];
-      if (limits.type == ControlLimitType::kClip) {
-        v = std::min(std::max(v, limits.lower[c]), limits.upper[c]);
-      } else if (limits.type == ControlLimitType::kTanh) {
-        v = limits.upper[c] * std::tanh(v / limits.upper[c]);
-      }
-      u[c] = v;
-    }
-  }
-};
-
 // Statistics over the starts (verification.cc).
 VerificationSummary Summarize(const std::vector<StartVerification>& starts);
 
